@@ -1,4 +1,5 @@
-"""The ``stlfalsify`` command line: ``list`` the benchmarks, ``run`` falsification trials."""
+"""The ``stlfalsify`` command line: ``list`` the benchmarks, ``run`` falsification trials,
+``train`` a DRL agent (needs the ``train`` extra)."""
 
 from __future__ import annotations
 
@@ -71,6 +72,29 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, default=None, help="write every trial to this JSON file")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(handler=_cmd_run)
+
+    tr = sub.add_parser(
+        "train",
+        help="train a DRL agent with Stable-Baselines3 (needs the train extra)",
+        description=(
+            "Train the agent <system>-<algo> with its recipe (stlfalsify.rl.recipes), resuming "
+            "from OUT/checkpoints when present, then export it to OUT/<id>.npz (+ .json)."
+        ),
+    )
+    tr.add_argument("system", help="system name, e.g. wtk")
+    tr.add_argument("--algo", required=True, choices=("ddpg", "td3", "sac", "ppo", "a2c"))
+    tr.add_argument("--steps", type=int, default=None, help="total steps (default: the recipe's)")
+    tr.add_argument("--seed", type=int, default=0, help="seed of torch, numpy and the env")
+    tr.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, logs)")
+    tr.add_argument(
+        "--checkpoint-every", type=int, default=10_000, help="steps between checkpoints"
+    )
+    tr.add_argument(
+        "--install", action="store_true",
+        help="also write the exported agent to the package's weights folder",
+    )  # fmt: skip
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr.set_defaults(handler=_cmd_train)
     return p
 
 
@@ -128,6 +152,33 @@ def _cmd_run(args: argparse.Namespace) -> int:
         payload = {"trials": [json.loads(r.to_json()) for r in results]}
         args.out.write_text(json.dumps(payload))
         print(f"wrote {len(results)} trial(s) to {args.out}")
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    try:
+        from stlfalsify.rl.train import train
+    except ImportError as err:
+        print(
+            f"stlfalsify: error: training needs the train extra ({err}); "
+            'install it with: pip install -e ".[train]"',
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    result = train(
+        f"{args.system}-{args.algo}",
+        out=args.out,
+        seed=args.seed,
+        steps=args.steps,
+        checkpoint_every=args.checkpoint_every,
+        install=args.install,
+        progress=not args.quiet,
+    )
+    print(
+        f"{args.system}-{args.algo}: {result.steps} steps, {result.episodes} episodes in "
+        f"{result.wall_time_s:.0f} s; final mean episode reward {result.final_mean_reward:.1f}; "
+        f"exported to {result.agent_path}"
+    )
     return 0
 
 

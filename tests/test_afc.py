@@ -114,3 +114,18 @@ def test_specs_parse_and_rq1_s1():
     assert rob.min() > 0
     rob2 = robustness(bench.spec("S1-rq2"), tr)
     assert np.all(np.sign(rob2) == np.sign(rob))
+
+
+def test_rq2_box_holds_s1_but_the_staliro_demo_pedal_range_does_not():
+    # The paper's Breach rows (GNM, CMA-ES: 0/30) search pedal [8.8, 61.1]; its S-TaLiRo rows
+    # (SA 9/30, SOAR 11/30) come from an encrypted script. The one readable S-TaLiRo script
+    # (the ARCH-2017 demo) searches pedal [0, 61.1]. At 10 ms sampling the start-up peak stays
+    # below S1's 0.2 at the Breach box's worst corner, and exceeds it at pedal 0.
+    bench = make("afc-t", dt=0.01, pedal_min=0.0)
+    t = bench.system.times
+    tr = bench.system.simulate(inputs(t, [61.1, 8.8, 0.0], [1100, 1100, 1100]))
+    peak = tr["mu"].max(axis=1)
+    assert peak[0] < 0.2 and peak[1] < 0.2
+    assert peak[2] > 0.2
+    rob = robustness(bench.spec("S1"), tr)
+    np.testing.assert_allclose(rob, 0.2 - peak, atol=1e-12)

@@ -50,7 +50,9 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
+from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
+from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.controllers.pid import STATE_SIZE, PIDParams, pid_step
 from stlfalsify.systems.registry import Benchmark, register, replace_params
 
@@ -104,6 +106,23 @@ def _dh(h, v, b_over_area, a_over_area):
     return b_over_area * v - a_over_area * np.sqrt(max(h, 0.0))
 
 
+@njit(cache=True)
+def advance(h, v, duration, substeps, b_over_area, a_over_area):
+    """Height (m) after ``duration`` s under the held inflow ``v``: ``substeps`` RK4 steps,
+    floored at 0 in every stage and after every step (the integrator's lower limit).
+
+    The closed loops and the DRL environment (:mod:`stlfalsify.rl.envs.wtk`) share it.
+    """
+    step = duration / substeps
+    for _ in range(substeps):
+        k1 = _dh(h, v, b_over_area, a_over_area)
+        k2 = _dh(h + 0.5 * step * k1, v, b_over_area, a_over_area)
+        k3 = _dh(h + 0.5 * step * k2, v, b_over_area, a_over_area)
+        k4 = _dh(h + step * k3, v, b_over_area, a_over_area)
+        h = max(h + step / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), 0.0)
+    return h
+
+
 # -- closed loop --------------------------------------------------------------------------
 
 OUTPUTS = ("h", "h_error", "error", "V")
@@ -114,7 +133,6 @@ def _simulate_batch(h_ref, h0, b_a, a_a, pid, ts, every, dt, substeps):
     """Outputs ``(len(OUTPUTS), B, n)`` for references ``h_ref`` ``(B, n)`` on the grid."""
     batch, n = h_ref.shape
     out = np.empty((len(OUTPUTS), batch, n))
-    step = dt / substeps
     for b in prange(batch):
         state = np.zeros(STATE_SIZE)
         h, v = h0, 0.0
@@ -128,12 +146,38 @@ def _simulate_batch(h_ref, h0, b_a, a_a, pid, ts, every, dt, substeps):
             out[3, b, k] = v
             if k == n - 1:
                 break
-            for _ in range(substeps):
-                k1 = _dh(h, v, b_a, a_a)
-                k2 = _dh(h + 0.5 * step * k1, v, b_a, a_a)
-                k3 = _dh(h + 0.5 * step * k2, v, b_a, a_a)
-                k4 = _dh(h + step * k3, v, b_a, a_a)
-                h = max(h + step / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), 0.0)
+            h = advance(h, v, dt, substeps, b_a, a_a)
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _simulate_batch_drl(h_ref, h0, b_a, a_a, net, ts, every, dt, substeps):
+    """Outputs ``(len(OUTPUTS), B, n)`` under the agent ``net`` (an :class:`MLP`) acting every
+    ``every`` grid steps on the card's observation ``[I, e, H]`` (``I`` the Forward-Euler
+    integral of ``e``, output before its update)."""
+    batch, n = h_ref.shape
+    out = np.empty((len(OUTPUTS), batch, n))
+    for b in prange(batch):
+        work = np.empty(2 * net.dims.max())
+        obs = np.empty(3)
+        act = np.empty(1)
+        h, v, integral = h0, 0.0, 0.0
+        for k in range(n):
+            e = h_ref[b, k] - h
+            if k % every == 0:
+                obs[0] = integral
+                obs[1] = e
+                obs[2] = h
+                mlp_act(net, obs, work, act)
+                v = act[0]
+                integral += ts * e
+            out[0, b, k] = h
+            out[1, b, k] = e
+            out[2, b, k] = abs(e)
+            out[3, b, k] = v
+            if k == n - 1:
+                break
+            h = advance(h, v, dt, substeps, b_a, a_a)
     return out
 
 
@@ -169,6 +213,31 @@ class WaterTank(GridSystem):
         return dict(zip(OUTPUTS, out, strict=True))
 
 
+class WaterTankDRL(WaterTank):
+    """The WTK loop under a trained agent (``wtk-ddpg``, ``wtk-td3``): the agent's action is
+    the inflow ``V``, every ``controller_ts``; the outputs are those of :class:`WaterTank`."""
+
+    def __init__(self, params: WTKParams, agent_id: str) -> None:
+        super().__init__(params)
+        self.name = agent_id
+        self.agent, self.agent_info = load_agent(agent_id)
+
+    def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        p = self.params
+        out = _simulate_batch_drl(
+            np.ascontiguousarray(u[:, :, 0]),
+            p.h0,
+            p.b_over_area,
+            p.a_over_area,
+            self.agent,
+            p.controller_ts,
+            self._every,
+            p.dt,
+            p.substeps,
+        )
+        return dict(zip(OUTPUTS, out, strict=True))
+
+
 # -- registration -------------------------------------------------------------------------
 
 
@@ -182,12 +251,10 @@ _SCRIPT = ((5, 5.9), (11, 11.9), (17, 17.9), (23, 23.9))  # Breach / S-TaLiRo sc
 _RQ1 = ((3.9, 7.9), (11.9, 15.9), (19.9, 23.9))  # RQ1 evaluation script (8 s pieces)
 
 
-def make_wtk_t(**overrides: Any) -> Benchmark:
-    """The ``wtk-t`` entry; ``overrides`` replace fields of :class:`WTKParams`."""
-    p = replace_params(WTKParams(), overrides, benchmark="wtk-t")
-    system = WaterTank(p)
+def _benchmark(id: str, system: WaterTank, description: str) -> Benchmark:
+    """A WTK entry: the RQ2 inputs and the specs shared by every controller."""
     return Benchmark(
-        id="wtk-t",
+        id=id,
         system=system,
         inputs=InputSpec.uniform(system.inputs, PiecewiseConstant(4)),
         spec_texts={
@@ -198,15 +265,47 @@ def make_wtk_t(**overrides: Any) -> Benchmark:
             "S2": _windows("alw_[{a},{b}] (error[t] == 0)", _TABLE2, "and"),
             "S3": _windows("(ev_[{a},{b}] alw_[0,0.8] (error[t] <= 0.15))", _TABLE2, "or"),
         },
-        description=(
-            "Water tank (MathWorks watertank) under a discrete PI level controller; input: "
-            "reference height h_ref in [0, 20] m, 4 pieces of 6 s. S1: |h_ref - H| <= 0.2 on "
-            "[5,6], [11,12], [17,18] (Table 2); S1-rq2 is the Breach script's |h_error| < 1 on "
-            "four windows (the RQ2 table), S1-rq2-st the S-TaLiRo script's signed h_error <= 1, "
-            "S1-rq1 the RQ1 script's |error| <= 0.5 on its three 4-s windows."
-        ),
-        params=p,
+        description=description + _SPECS_TEXT,
+        params=system.params,
     )
 
 
+_INPUT_TEXT = "input: reference height h_ref in [0, 20] m, 4 pieces of 6 s. "
+_SPECS_TEXT = (
+    "S1: |h_ref - H| <= 0.2 on [5,6], [11,12], [17,18] (Table 2); S1-rq2 is the Breach "
+    "script's |h_error| < 1 on four windows (the RQ2 table), S1-rq2-st the S-TaLiRo script's "
+    "signed h_error <= 1, S1-rq1 the RQ1 script's |error| <= 0.5 on its three 4-s windows."
+)
+
+
+def make_wtk_t(**overrides: Any) -> Benchmark:
+    """The ``wtk-t`` entry; ``overrides`` replace fields of :class:`WTKParams`."""
+    p = replace_params(WTKParams(), overrides, benchmark="wtk-t")
+    return _benchmark(
+        "wtk-t",
+        WaterTank(p),
+        "Water tank (MathWorks watertank) under a discrete PI level controller; " + _INPUT_TEXT,
+    )
+
+
+def _drl_factory(agent_id: str) -> Any:
+    """The factory of the entry ``agent_id`` (the plant of :class:`WTKParams`, overridable)."""
+
+    def make_wtk_drl(**overrides: Any) -> Benchmark:
+        p = replace_params(WTKParams(), overrides, benchmark=agent_id)
+        algo = agent_id.split("-")[1].upper()
+        return _benchmark(
+            agent_id,
+            WaterTankDRL(p, agent_id),
+            f"Water tank (MathWorks watertank) under the {algo} agent (inflow V in [-50, 50] "
+            "every 0.1 s from [integral of e, e, H]); " + _INPUT_TEXT,
+        )
+
+    make_wtk_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace WTKParams fields."
+    return make_wtk_drl
+
+
 register("wtk-t", make_wtk_t)
+for _agent in ("wtk-ddpg", "wtk-td3"):
+    if _agent in available_agents():
+        register(_agent, _drl_factory(_agent))

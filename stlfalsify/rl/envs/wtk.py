@@ -1,0 +1,108 @@
+"""The WTK (water tank) DRL environment of the reference card §6, on ``wtk.advance``.
+
+* **Observation** (3,), float32: ``[∫e, e, H]`` with ``e = h_ref - H`` (m, signed) and the
+  Forward-Euler integral ``I_{k+1} = I_k + Ts e_k`` (output ``I_k``, m·s); bounds
+  ``[-inf, -inf, 0]`` to ``inf``; no normalisation.
+* **Action** (1,): the inflow ``V`` applied to the tank. The card's action is unbounded; a
+  tanh-squashed SB3 actor needs a box, so ``V`` is limited to ``[-action_max, action_max]``
+  (default 50: a 17 m reference step, the largest of the RQ1 draws from ``H(0) = 3``, is
+  then crossed in about 1.5 s; the traditional PI commands about 72 at that step).
+* **Reward** ``10·1[|e| < 0.1] - 1[|e| >= 0.1] - 100·isdone``, from the state after the
+  action; **termination** ``H <= 0`` or ``H >= 20``; episode ``horizon`` = 30 s at
+  ``Ts = 0.1`` (300 steps, then truncation).
+* **Reset**: ``H(0) ~ N(10, 3²)`` redrawn until ``0 < H(0) < 20``; ``I = 0``. Reset options
+  (for evaluation): ``h0`` fixes ``H(0)`` (m, in (0, 20)), ``reference`` gives ``h_ref`` per
+  step (m, the last value held).
+* **Reference**: the artifact's training model draws ``h_ref ~ U[10, 20]`` every 4 s (the
+  training script's reference lines are commented out, so which one the paper's agents saw is
+  unknown, card §2); that is the default here (``reference_period`` = 4,
+  ``reference_low``/``high`` = 10/20); ``reference_period=None`` holds ``h_ref = 10``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from stlfalsify.systems.wtk import WTKParams, advance
+
+
+class WaterTankEnv(gym.Env):
+    """The water tank under an agent's inflow command (see the module docstring)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        params: WTKParams | None = None,
+        *,
+        horizon: float = 30.0,
+        action_max: float = 50.0,
+        reference_period: float | None = 4.0,
+        reference_low: float = 10.0,
+        reference_high: float = 20.0,
+    ) -> None:
+        self.params = params or WTKParams()
+        self.ts = self.params.controller_ts
+        self.max_steps = round(horizon / self.ts)
+        self.reference_period = reference_period
+        self.reference_low, self.reference_high = reference_low, reference_high
+        inf = np.float32(np.inf)
+        self.observation_space = gym.spaces.Box(
+            low=np.array([-inf, -inf, 0.0], dtype=np.float32),
+            high=np.full(3, inf, dtype=np.float32),
+            dtype=np.float32,
+        )
+        self.action_space = gym.spaces.Box(
+            low=np.float32(-action_max), high=np.float32(action_max), shape=(1,), dtype=np.float32
+        )
+        self._h = self._integral = 0.0
+        self._k = 0
+        self._refs = np.zeros(1)
+
+    def _reference(self, k: int) -> float:
+        """``h_ref`` (m) at step ``k``."""
+        return float(self._refs[min(k, self._refs.size - 1)])
+
+    def _observation(self) -> NDArray[np.float32]:
+        e = self._reference(self._k) - self._h
+        return np.array([self._integral, e, self._h], dtype=np.float32)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        options = options or {}
+        h = float(options.get("h0", 0.0))
+        while not 0.0 < h < 20.0:
+            h = float(self.np_random.normal(10.0, 3.0))
+        self._h, self._integral, self._k = h, 0.0, 0
+        if "reference" in options:
+            self._refs = np.asarray(options["reference"], dtype=np.float64).ravel()
+        elif self.reference_period is None:
+            self._refs = np.array([10.0])
+        else:
+            every = max(round(self.reference_period / self.ts), 1)
+            levels = self.np_random.uniform(
+                self.reference_low, self.reference_high, self.max_steps // every + 1
+            )
+            self._refs = np.repeat(levels, every)[: self.max_steps + 1]
+        return self._observation(), {}
+
+    def step(
+        self, action: NDArray[np.float32]
+    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        p = self.params
+        v = float(np.clip(action[0], self.action_space.low[0], self.action_space.high[0]))
+        e = self._reference(self._k) - self._h
+        self._integral += self.ts * e
+        self._h = advance(self._h, v, self.ts, p.substeps, p.b_over_area, p.a_over_area)
+        self._k += 1
+        obs = self._observation()
+        terminated = bool(self._h <= 0.0 or self._h >= 20.0)
+        reward = (10.0 if abs(obs[1]) < 0.1 else -1.0) - (100.0 if terminated else 0.0)
+        truncated = self._k >= self.max_steps
+        return obs, reward, terminated, truncated, {}

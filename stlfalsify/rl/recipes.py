@@ -1,0 +1,114 @@
+"""Training recipes: per agent id, the environment, the Stable-Baselines3 algorithm and the
+hyper-parameters carried over from the reference card's §6 (MATLAB Reinforcement Learning
+Toolbox options).
+
+What carries over and what does not (every recipe):
+
+* network sizes and hidden activations (``policy_kwargs``). SB3's actor for DDPG/TD3/SAC
+  always ends in tanh and rescales to the action box, so MATLAB's unbounded linear outputs
+  become a bounded box (each environment documents it); SB3's critic concatenates state and
+  action at the input instead of MATLAB's separate state and action paths joined by an
+  addition layer — the recipe keeps the widths of the state path. One activation function
+  serves actor and critic;
+* learning rate: SB3 has one rate for actor and critic; the recipe uses the actor's where
+  they differ (the slower one, the stable choice) unless its note says otherwise;
+* discount, target smoothing (``tau``), mini-batch, buffer length, n-step (``n_steps`` for
+  PPO/A2C) and the exploration noise standard deviation: carried over; SB3 adds the noise to
+  the action *normalised to [-1, 1]*, so MATLAB's sigma (in action units) is divided by half
+  the action range;
+* gradient threshold (clipping): PPO/A2C's ``max_grad_norm``; DDPG/TD3/SAC have none in SB3;
+  L2 regularisation: the optimiser's ``weight_decay``; noise decay and
+  ``NumStepsToLookAhead`` (n-step returns) for DDPG/TD3: no SB3 equivalent (dropped);
+* episode counts: replaced by a step budget sized to about 20 minutes of training on one CPU
+  core (``steps``), see each note.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from stlfalsify.errors import UnknownNameError
+
+#: The SB3 algorithms, by CLI name.
+ALGORITHMS = ("ddpg", "td3", "sac", "ppo", "a2c")
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """How to train one agent.
+
+    ``system``: the environment name (:func:`stlfalsify.rl.envs.make_env`); ``algo``: one of
+    :data:`ALGORITHMS`; ``steps``: default training steps; ``hyper``: SB3 constructor
+    keyword arguments (besides ``policy`` and ``env``); ``policy``: ``policy_kwargs`` in a
+    serialisable form (``activation`` ``"relu"``/``"tanh"``, ``net_arch``, optional
+    ``weight_decay``); ``noise``: ``(kind, sigma)`` with ``kind`` ``"ou"`` or ``"normal"`` and
+    ``sigma`` in normalised action units, or ``None``; ``env_options``: keyword arguments of
+    the environment; ``note``: what was carried over and what was chosen.
+    """
+
+    system: str
+    algo: str
+    steps: int
+    hyper: dict[str, Any] = field(default_factory=dict)
+    policy: dict[str, Any] = field(default_factory=dict)
+    noise: tuple[str, float] | None = None
+    env_options: dict[str, Any] = field(default_factory=dict)
+    note: str = ""
+
+
+RECIPES: dict[str, Recipe] = {
+    "wtk-ddpg": Recipe(
+        system="wtk",
+        algo="ddpg",
+        steps=150_000,
+        hyper=dict(
+            learning_rate=1e-4,
+            gamma=0.99,
+            tau=1e-3,
+            batch_size=64,
+            buffer_size=1_000_000,
+            learning_starts=1000,
+        ),
+        policy=dict(activation="tanh", net_arch=dict(pi=[3], qf=[50, 25])),
+        noise=("ou", 0.06),
+        note=(
+            "card: actor 3-FC3-tanh-FC1, critic FC50-FC25 (+ action FC25), lr 1e-4 / 1e-3, "
+            "tau 1e-3, gamma 1.0, batch 64, buffer 1e6, OU sigma 0.3 (decay 1e-5). Here gamma "
+            "0.99 (gamma 1 with time-limit bootstrapping has no finite value), OU sigma 0.06 of "
+            "the normalised range (MATLAB's 0.3 in units of V would be 0.006 of the +-50 box, "
+            "too little to explore; 0.06 = 3 units of V), 150k steps (~500 episodes, about 15 "
+            "minutes on one core)."
+        ),
+    ),
+    "wtk-td3": Recipe(
+        system="wtk",
+        algo="td3",
+        steps=150_000,
+        hyper=dict(
+            learning_rate=1e-4,
+            gamma=0.95,
+            tau=1e-3,
+            batch_size=64,
+            buffer_size=1_000_000,
+            learning_starts=1000,
+            policy_delay=1,
+        ),
+        policy=dict(activation="tanh", net_arch=dict(pi=[3], qf=[50, 25]), weight_decay=1e-5),
+        noise=("normal", 0.06),
+        note=(
+            "card: actor 3-FC3-tanh-FC1, two critics FC50-FC25, Adam lr 1e-4 both, L2 1e-5 / "
+            "2e-4, gamma 0.95, tau 1e-3, PolicyUpdateFrequency 1, batch 64, n-step 20; noise "
+            "and buffer MATLAB defaults. Here L2 1e-5 for both (one optimiser setting), "
+            "policy_delay 1, Gaussian exploration sigma 0.06 of the normalised range, no "
+            "n-step returns, 150k steps."
+        ),
+    ),
+}
+
+
+def get_recipe(agent_id: str) -> Recipe:
+    """The recipe of ``agent_id`` (``"<system>-<algo>"``)."""
+    if agent_id not in RECIPES:
+        raise UnknownNameError("agent", agent_id, RECIPES)
+    return RECIPES[agent_id]

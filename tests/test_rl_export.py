@@ -1,0 +1,67 @@
+"""Export of every SB3 algorithm's deterministic policy to the compiled MLP (needs torch)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from stlfalsify.rl.envs import make_env  # noqa: E402
+from stlfalsify.rl.export import check_observations, policy_to_mlp, torch_actions  # noqa: E402
+from stlfalsify.rl.recipes import Recipe  # noqa: E402
+from stlfalsify.rl.train import build_model, train  # noqa: E402
+from stlfalsify.systems.agents import read_agent  # noqa: E402
+from stlfalsify.systems.controllers.mlp import mlp_act_batch  # noqa: E402
+
+SMALL = {
+    "ddpg": dict(learning_starts=50, buffer_size=1000),
+    "td3": dict(learning_starts=50, buffer_size=1000),
+    "sac": dict(learning_starts=50, buffer_size=1000),
+    "ppo": dict(n_steps=64, batch_size=32),
+    "a2c": dict(n_steps=8),
+}
+
+
+@pytest.mark.parametrize("algo", sorted(SMALL))
+def test_exported_policy_matches_torch(algo):
+    recipe = Recipe(
+        system="wtk",
+        algo=algo,
+        steps=200,
+        hyper=SMALL[algo],
+        policy=dict(activation="tanh", net_arch=[16, 8]),
+        noise=("normal", 0.1) if algo in ("ddpg", "td3") else None,
+    )
+    env = make_env("wtk")
+    model = build_model(recipe, env, seed=1)
+    model.learn(200)
+    net = policy_to_mlp(model)
+    obs = check_observations(model, make_env("wtk"), n=300, seed=2)
+    reference = torch_actions(model, obs)
+    np.testing.assert_allclose(mlp_act_batch(net, obs), reference, rtol=0, atol=1e-5)
+    predicted, _ = model.predict(obs.astype(np.float32), deterministic=True)
+    np.testing.assert_allclose(mlp_act_batch(net, obs), predicted, rtol=0, atol=1e-3)
+
+
+def test_train_resumes_from_checkpoint_and_exports(tmp_path, monkeypatch):
+    from stlfalsify.rl import recipes
+
+    recipe = Recipe(system="wtk", algo="td3", steps=600, hyper=SMALL["td3"],
+                    policy=dict(net_arch=[8]), noise=("normal", 0.1))  # fmt: skip
+    monkeypatch.setitem(recipes.RECIPES, "wtk-td3", recipe)
+    first = train("wtk-td3", out=tmp_path, steps=300, checkpoint_every=100, progress=False,
+                  eval_episodes=2)  # fmt: skip
+    assert first.steps == 300
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == [
+        "model_300_steps.zip",
+        "model_replay_buffer_300_steps.pkl",
+    ]
+    second = train("wtk-td3", out=tmp_path, steps=600, checkpoint_every=100, progress=False,
+                   eval_episodes=2)  # fmt: skip
+    assert second.steps == 600
+    net, meta, check = read_agent(second.agent_path)
+    assert meta["resumed"] and meta["steps"] == 600 and meta["episodes"] == second.episodes
+    np.testing.assert_allclose(mlp_act_batch(net, check["obs"]), check["act"], atol=1e-5)
+    rows = (tmp_path / "rewards.csv").read_text().splitlines()
+    assert rows[0] == "episode,steps,reward,length" and len(rows) == second.episodes + 1
