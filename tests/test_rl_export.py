@@ -45,11 +45,11 @@ def test_exported_policy_matches_torch(algo):
 
 
 def test_train_resumes_from_checkpoint_and_exports(tmp_path, monkeypatch):
-    from stlfalsify.rl import recipes
+    from stlfalsify.rl.envs import wtk
 
     recipe = Recipe(system="wtk", algo="td3", steps=600, hyper=SMALL["td3"],
                     policy=dict(net_arch=[8]), noise=("normal", 0.1))  # fmt: skip
-    monkeypatch.setitem(recipes.RECIPES, "wtk-td3", recipe)
+    monkeypatch.setitem(wtk.RECIPES, "wtk-td3", recipe)
     first = train("wtk-td3", out=tmp_path, steps=300, checkpoint_every=100, progress=False,
                   eval_episodes=2)  # fmt: skip
     assert first.steps == 300

@@ -1,6 +1,7 @@
 """Training recipes: per agent id, the environment, the Stable-Baselines3 algorithm and the
 hyper-parameters carried over from the reference card's §6 (MATLAB Reinforcement Learning
-Toolbox options).
+Toolbox options). Each environment module (:mod:`stlfalsify.rl.envs`) defines the
+``RECIPES`` of its system's agents next to the environment they train on.
 
 What carries over and what does not (every recipe):
 
@@ -57,58 +58,19 @@ class Recipe:
     note: str = ""
 
 
-RECIPES: dict[str, Recipe] = {
-    "wtk-ddpg": Recipe(
-        system="wtk",
-        algo="ddpg",
-        steps=150_000,
-        hyper=dict(
-            learning_rate=1e-4,
-            gamma=0.99,
-            tau=1e-3,
-            batch_size=64,
-            buffer_size=1_000_000,
-            learning_starts=1000,
-        ),
-        policy=dict(activation="tanh", net_arch=dict(pi=[3], qf=[50, 25])),
-        noise=("ou", 0.06),
-        note=(
-            "card: actor 3-FC3-tanh-FC1, critic FC50-FC25 (+ action FC25), lr 1e-4 / 1e-3, "
-            "tau 1e-3, gamma 1.0, batch 64, buffer 1e6, OU sigma 0.3 (decay 1e-5). Here gamma "
-            "0.99 (gamma 1 with time-limit bootstrapping has no finite value), OU sigma 0.06 of "
-            "the normalised range (MATLAB's 0.3 in units of V would be 0.006 of the +-50 box, "
-            "too little to explore; 0.06 = 3 units of V), 150k steps (~500 episodes, about 15 "
-            "minutes on one core)."
-        ),
-    ),
-    "wtk-td3": Recipe(
-        system="wtk",
-        algo="td3",
-        steps=150_000,
-        hyper=dict(
-            learning_rate=1e-4,
-            gamma=0.95,
-            tau=1e-3,
-            batch_size=64,
-            buffer_size=1_000_000,
-            learning_starts=1000,
-            policy_delay=1,
-        ),
-        policy=dict(activation="tanh", net_arch=dict(pi=[3], qf=[50, 25]), weight_decay=1e-5),
-        noise=("normal", 0.06),
-        note=(
-            "card: actor 3-FC3-tanh-FC1, two critics FC50-FC25, Adam lr 1e-4 both, L2 1e-5 / "
-            "2e-4, gamma 0.95, tau 1e-3, PolicyUpdateFrequency 1, batch 64, n-step 20; noise "
-            "and buffer MATLAB defaults. Here L2 1e-5 for both (one optimiser setting), "
-            "policy_delay 1, Gaussian exploration sigma 0.06 of the normalised range, no "
-            "n-step returns, 150k steps."
-        ),
-    ),
-}
+def all_recipes() -> dict[str, Recipe]:
+    """Every agent's recipe, by agent id: the ``RECIPES`` of each environment module."""
+    from stlfalsify.rl.envs import ENVIRONMENT_MODULES
+
+    recipes: dict[str, Recipe] = {}
+    for module in ENVIRONMENT_MODULES.values():
+        recipes.update(module.RECIPES)
+    return recipes
 
 
 def get_recipe(agent_id: str) -> Recipe:
     """The recipe of ``agent_id`` (``"<system>-<algo>"``)."""
-    if agent_id not in RECIPES:
-        raise UnknownNameError("agent", agent_id, RECIPES)
-    return RECIPES[agent_id]
+    recipes = all_recipes()
+    if agent_id not in recipes:
+        raise UnknownNameError("agent", agent_id, recipes)
+    return recipes[agent_id]
