@@ -69,10 +69,35 @@ PAPER_TABLE3 = {
         "SA-ST": (8.8, 20.6),
         "SOAR-ST": (4.0, 9.1),
     },
+    "wt-t": {
+        "GNM-BR": (197.8, 42.9),
+        "SA-ST": (335.5, 65.4),
+        "SOAR-ST": (255.7, 50.9),
+    },
+    "afc-t": {
+        "SA-ST": (295.2, 148.4),
+        "SOAR-ST": (411.3, 157.4),
+    },
+    "lr-t": {
+        "GNM-BR": (4224.7, 80.8),
+        "CMAES-BR": (4341.1, 78.4),
+        "SA-ST": (6532.2, 92.9),
+        "SOAR-ST": (7809.1, 93.2),
+    },
 }
 
 #: Single-core targets, ms per simulation.
-SINGLE_TARGET_MS = {"acc-t": 2.0, "cstr-t": 2.0, "lka-t": 1.0, "sc-t": 0.5, "wtk-t": 0.5}
+SINGLE_TARGET_MS = {
+    "acc-t": 2.0,
+    "afc-t": 10.0,
+    "apv-t": 10.0,
+    "cstr-t": 2.0,
+    "lka-t": 1.0,
+    "lr-t": 10.0,
+    "sc-t": 0.5,
+    "wt-t": 20.0,
+    "wtk-t": 0.5,
+}
 #: The batch on all cores must reach this multiple of the single-core rate.
 BATCH_TARGET = 1.7
 

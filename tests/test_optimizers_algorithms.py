@@ -146,6 +146,15 @@ def test_cmaes_flat_landscape_stops_after_three_generations_like_breach() -> Non
     assert len(ask_all(opt, lambda x: 7.0, 300)) == 1 + 3 * 10 and opt.stopped
 
 
+def test_cmaes_one_dimensional_search_grows_its_step_and_finds_the_minimum() -> None:
+    """One free coordinate (LR's xpos0): the minimum lies at the box edge, so the step size
+    must be free to grow past a third of the box (cmaes.m has no cap; pycma's crashed)."""
+    bounds = np.array([[-5.0, 5.0]])
+    opt = make_optimizer("cmaes", bounds, 300, np.random.default_rng(3))
+    asked = ask_all(opt, lambda x: float(-abs(x[0])), 300)
+    assert np.isclose(np.abs(asked[:, 0]).max(), 5.0)
+
+
 def test_cmaes_ipop_restarts_double_the_population() -> None:
     bounds = np.array([[-100.0, 100.0]] * 10)
     opt = make_optimizer("cmaes", bounds, 10_000, np.random.default_rng(1), restarts=2)

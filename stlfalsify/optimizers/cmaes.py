@@ -32,6 +32,9 @@ Decisions where pycma and ``cmaes.m`` differ:
   seeds a private ``numpy.random.Generator`` passed to pycma as ``randn``.
   pycma's own ``seed`` option would reseed numpy's *global* generator, which
   other code in the process can advance between ``ask`` calls;
+* no upper limit on the coordinate-wise standard deviations (``cmaes.m`` has none; pycma's
+  default ``maxstd_boundrange = 1/3`` caps them at a third of the box width, and its cap
+  crashes pycma 4.6 on one-dimensional problems);
 * fixed coordinates (``lo == hi``) are removed (``cmaes.m`` would get a zero
   step size); ``d`` in the formulas above counts the free coordinates;
 * pycma's other defaults (the ``c_c`` formula, recent default weights) differ
@@ -178,6 +181,7 @@ class BreachCMAES(CoroutineOptimizer):
             "tolfunhist": 1e-13,
             "maxiter": 1e3 * (n + 5) ** 2 / math.sqrt(popsize),
             "maxfevals": math.inf,
+            "maxstd_boundrange": math.inf,
             "randn": _normal_sampler(int(self.rng.integers(1, 2**31 - 1))),
             "seed": math.nan,
             "verbose": -9,
