@@ -1,5 +1,6 @@
 """The ``stlfalsify`` command line: ``list`` the benchmarks, ``run`` falsification trials,
-``train`` a DRL agent (needs the ``train`` extra)."""
+``train`` a DRL agent (needs the ``train`` extra), ``evaluate`` controllers as the paper's
+RQ1 does."""
 
 from __future__ import annotations
 
@@ -95,6 +96,27 @@ def _parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.set_defaults(handler=_cmd_train)
+
+    ev = sub.add_parser(
+        "evaluate",
+        help="RQ1: the fine-grained metrics of a system's controllers on random inputs",
+        description=(
+            "Simulate the controllers <system>-<c> on the same N random RQ1 inputs of the "
+            "system (docs/evaluation.md) and write OUT/rq1_<system>.md, .csv (S1 and S5 "
+            "satisfaction ratios, S2 MAE / MAXERR over the violating moments, S3 steady "
+            "fraction, S4 mean n_r/n_v) and the radar chart OUT/rq1_<system>.png."
+        ),
+    )
+    ev.add_argument("system", help="system name: acc, afc, apv, cstr, lka, lr, sc, wt, wtk")
+    ev.add_argument(
+        "--controllers", default="t",
+        help="comma-separated controllers, e.g. t,ddpg (benchmark ids <system>-<c>; default t)",
+    )  # fmt: skip
+    ev.add_argument("--n", type=int, default=100, help="number of random runs")
+    ev.add_argument("--seed", type=int, default=0, help="seed of the random inputs")
+    ev.add_argument("--out", type=Path, default=Path("."), help="output folder (default: .)")
+    ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    ev.set_defaults(handler=_cmd_evaluate)
     return p
 
 
@@ -182,6 +204,35 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from stlfalsify.evaluation.report import write_reports
+    from stlfalsify.evaluation.rq1 import controller_ids, evaluate
+
+    if args.n < 1:
+        raise SystemExit("stlfalsify: error: --n must be >= 1")
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    if not controllers:
+        raise SystemExit("stlfalsify: error: --controllers names no controller")
+    ids = controller_ids(args.system, controllers)  # fails before any simulation
+    with _stage_progress(len(ids), args.quiet) as start:
+        result = evaluate(args.system, controllers, n=args.n, seed=args.seed, on_start=start)
+    for c in result.controllers:
+        m = c.summary
+        print(
+            f"{c.id}: S1 {m.S1:.3f} | MAE {m.MAE:.4g} | MAXERR {m.MAXERR:.4g} | S3 {m.S3:.3f} "
+            f"| S4 {m.S4:.3f} | S5 {m.S5:.3f} ({m.n} runs)".replace("nan", "-")
+        )
+        if m.failed:
+            print(
+                f"stlfalsify: {c.id}: {m.failed} of {m.n} simulations failed (non-finite "
+                "trace): counted as violations of S1 and S5, left out of the other metrics",
+                file=sys.stderr,
+            )
+    paths = write_reports(result, args.out)
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
 def _parse_option(text: str) -> tuple[str, Any]:
     if "=" not in text:
         raise SystemExit(f"stlfalsify: error: --option expects KEY=VALUE, got {text!r}")
@@ -238,6 +289,39 @@ class _progress:
 
     def __exit__(self, *exc: object) -> None:
         if self._bar is not None:
+            self._bar.stop()
+
+
+class _stage_progress:
+    """A rich progress bar over named stages (controllers) on stderr; a no-op when quiet."""
+
+    def __init__(self, total: int, quiet: bool) -> None:
+        self.total = total
+        self.enabled = not quiet
+        self._bar: Any = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+            self._bar = Progress(
+                "[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                TimeElapsedColumn(), console=Console(stderr=True), transient=True,
+            )  # fmt: skip
+            self._bar.start()
+            self._task = self._bar.add_task("starting", total=self.total)
+            self._started = 0
+        return self._start
+
+    def _start(self, name: str) -> None:
+        if self._bar is not None:
+            self._bar.update(self._task, completed=self._started, description=name)
+            self._started += 1
+
+    def __exit__(self, *exc: object) -> None:
+        if self._bar is not None:
+            self._bar.update(self._task, completed=self._started)
             self._bar.stop()
 
 

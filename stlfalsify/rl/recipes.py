@@ -17,11 +17,13 @@ What carries over and what does not (every recipe):
   PPO/A2C) and the exploration noise standard deviation: carried over; SB3 adds the noise to
   the action *normalised to [-1, 1]*, so MATLAB's sigma (in action units) is divided by half
   the action range;
+* ``NumStepsToLookAhead`` (n-step returns): SB3's ``n_steps`` of the off-policy algorithms;
 * gradient threshold (clipping): PPO/A2C's ``max_grad_norm``; DDPG/TD3/SAC have none in SB3;
-  L2 regularisation: the optimiser's ``weight_decay``; noise decay and
-  ``NumStepsToLookAhead`` (n-step returns) for DDPG/TD3: no SB3 equivalent (dropped);
+  L2 regularisation: the optimiser's ``weight_decay``; exploration-noise decay: no SB3
+  equivalent (dropped);
 * episode counts: replaced by a step budget sized to about 20 minutes of training on one CPU
-  core (``steps``), see each note.
+  core (``steps``), see each note. The budget is often 10x smaller than MATLAB's episode
+  count implies; a recipe may then raise the learning rate or ``tau`` and says so.
 """
 
 from __future__ import annotations

@@ -51,6 +51,17 @@ mismatch ``k0 = 27 944 640``, ``E/R = 5894.14`` plus a constant output disturban
   updated). Process noise 1e-3 I, initial covariance 1e-3 I, initial state
   ``[311.2639, 8.5698, 0]``; Jacobians exact (MATLAB differentiates numerically).
 
+DRL controllers (``cstr-ddpg``, ``cstr-ppo``, ``cstr-td3``, registered when their weights
+ship, :mod:`stlfalsify.systems.agents`): the same plant and EKF (its MV input the DRL ``Tc``);
+every ``dt`` the agent reads ``(T_hat, CA_hat, dist_hat, r, CA_i, T_i, r - RC)`` (card §6)
+and commands ``Tc`` (K; DDPG/TD3 in [300, 500], PPO one of 300, 302, ..., 330), which the
+"change rate regulator" clips to ``Tc_{k-1} +- regulator_rate`` (5 K, ``Tc_{-1} =
+regulator_tc0`` = 300 K) before the plant. One control interval is :func:`measure` (``RC``,
+EKF correction), :func:`observe`, the controller, :func:`regulate` (DRL only) and
+:func:`advance` (EKF prediction, plant); the closed loops and the DRL environment
+(:mod:`stlfalsify.rl.envs.cstr`) share these functions. The DRL entries have the inputs and
+the requirements of ``cstr-t``.
+
 Numerics and modelling choices (the reference card leaves these open):
 
 * **Plant: RK4, ``substeps`` steps per 0.1-s interval** (default 1), with ``Tc``, ``CA_i``,
@@ -90,7 +101,9 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
+from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
+from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.controllers.qp import QP_OPTIMAL, solve_qp
 from stlfalsify.systems.registry import Benchmark, register, replace_params
 
@@ -132,6 +145,8 @@ class CSTRParams:
     process_noise: float = 1e-3  # EKF process noise variance (each state)
     measurement_noise: float = 1e-3  # EKF measurement noise variance, (kgmol/m³)²
     p0: float = 1e-3  # EKF initial covariance (each state)
+    regulator_tc0: float = 300.0  # K, DRL change-rate regulator's previous output at t = 0
+    regulator_rate: float = 5.0  # K per step, DRL change-rate regulator bound
     dist_min: float = 0.0  # kgmol/m³, disturbance range (falsification)
     dist_max: float = 0.5  # kgmol/m³
     horizon: float = 30.0  # s
@@ -146,7 +161,7 @@ class CSTRParams:
         for name in (*positive, "ekf_substep", "measurement_noise"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"cstr-t: {name} must be positive, got {getattr(self, name)}")
-        for name in ("ua", "f_over_v", "ca0", "rate_max", "process_noise", "p0"):
+        for name in ("ua", "f_over_v", "ca0", "rate_max", "process_noise", "p0", "regulator_rate"):
             if getattr(self, name) < 0:
                 raise ValueError(f"cstr-t: {name} must be >= 0, got {getattr(self, name)}")
         if not (self.output_weight > 0 and self.rate_weight > 0):
@@ -511,9 +526,70 @@ def _ekf_predict(xh, cov, ca_i, t_i, tc, m, ctrl):
         cov[i, i] += ctrl[_QN]
 
 
+# -- one control interval, shared by the closed loops and the DRL environment --------------------
+
+
+@njit(cache=True, error_model="numpy")
+def measure(ca, dist, xh, cov, ctrl):
+    """The measured concentration ``RC = CA + dist`` (kgmol/m³), returned, and the EKF's
+    correction with it (``xh`` (3,), ``cov`` (3, 3) in place: ``x(k|k)``).
+
+    The closed loops (:func:`_simulate_batch`, :func:`_simulate_batch_drl`) and the DRL
+    environment (:mod:`stlfalsify.rl.envs.cstr`) share it and :func:`advance`.
+    """
+    rc = ca + dist
+    _ekf_correct(xh, cov, rc, ctrl[_RN])
+    return rc
+
+
+@njit(cache=True, error_model="numpy")
+def advance(t, ca, xh, cov, ca_i, t_i, tc, plant, model, ctrl, substeps):
+    """The loop over one interval ``dt`` with the coolant temperature ``tc`` (K) applied:
+    the EKF prediction with ``u = (ca_i, t_i, tc)`` (``xh``, ``cov`` in place) and the plant
+    from ``(T, CA) = (t, ca)`` (K, kgmol/m³), ``substeps`` RK4 steps with the inputs held.
+    Returns the plant's new ``(T, CA)``."""
+    _ekf_predict(xh, cov, ca_i, t_i, tc, model, ctrl)
+    h = ctrl[_DT] / substeps
+    for _ in range(substeps):
+        t, ca = _rk4(t, ca, ca_i, t_i, tc, h, plant)
+    return t, ca
+
+
+@njit(cache=True, error_model="numpy")
+def observe(xh, r, ca_i, t_i, rc, obs):
+    """The DRL agents' observation (card §6) into ``obs`` (7,): the EKF estimate
+    ``(T_hat, CA_hat, dist_hat)`` (K, kgmol/m³, kgmol/m³), the reference ``r``, the feed
+    concentration ``ca_i``, the feed temperature ``t_i`` (K) and the signed ``r - rc``."""
+    obs[0], obs[1], obs[2] = xh[0], xh[1], xh[2]
+    obs[3], obs[4], obs[5] = r, ca_i, t_i
+    obs[6] = r - rc
+
+
+@njit(cache=True, error_model="numpy")
+def regulate(action, tc_prev, rate):
+    """The DRL "change rate regulator": the agent's ``action`` (K) clipped to
+    ``tc_prev +- rate`` (``tc_prev``: the regulator's own previous output, K)."""
+    return min(max(action, tc_prev - rate), tc_prev + rate)
+
+
 # -- closed loop --------------------------------------------------------------------------------
 
 OUTPUTS = ("error", "RC", "CA", "T", "r", "Tc", "CA_i", "T_hat", "CA_hat", "dist_hat")
+
+
+@njit(cache=True, error_model="numpy")
+def _record(out, b, k, rc, r, ca, t, tc, ca_i, xh):
+    """Write the :data:`OUTPUTS` of batch row ``b`` at grid step ``k`` into ``out``."""
+    out[0, b, k] = abs(r - rc)
+    out[1, b, k] = rc
+    out[2, b, k] = ca
+    out[3, b, k] = t
+    out[4, b, k] = r
+    out[5, b, k] = tc
+    out[6, b, k] = ca_i
+    out[7, b, k] = xh[0]
+    out[8, b, k] = xh[1]
+    out[9, b, k] = xh[2]
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -523,7 +599,6 @@ def _simulate_batch(dist, r, ca_feed, t_feed, x0, tc0, p0, plant, model, ctrl, s
     out = np.empty((len(OUTPUTS), batch, n))
     p = int(ctrl[_HOR])
     nm = p // int(ctrl[_BLK])
-    h = ctrl[_DT] / substeps
     for b in prange(batch):
         t, ca = x0[0], x0[1]
         xh = np.array([x0[0], x0[1], 0.0])  # EKF estimate (T, CA, Dist)
@@ -534,29 +609,47 @@ def _simulate_batch(dist, r, ca_feed, t_feed, x0, tc0, p0, plant, model, ctrl, s
         g, g_try, sens = np.empty((p, nm)), np.empty((p, nm)), np.empty((2, nm))
         u_prev = tc0
         for k in range(n):
-            rc = ca + dist[b, k]
-            _ekf_correct(xh, cov, rc, ctrl[_RN])
+            rc = measure(ca, dist[b, k], xh, cov, ctrl)
             args = (moves, active, model, ctrl, work, g, g_try, sens)
             tc = _nmpc(xh, r[k], ca_feed[k], t_feed, u_prev, *args)
-            out[0, b, k] = abs(r[k] - rc)
-            out[1, b, k] = rc
-            out[2, b, k] = ca
-            out[3, b, k] = t
-            out[4, b, k] = r[k]
-            out[5, b, k] = tc
-            out[6, b, k] = ca_feed[k]
-            out[7, b, k] = xh[0]
-            out[8, b, k] = xh[1]
-            out[9, b, k] = xh[2]
+            _record(out, b, k, rc, r[k], ca, t, tc, ca_feed[k], xh)
             if k == n - 1:
                 break
-            _ekf_predict(xh, cov, ca_feed[k], t_feed, tc, model, ctrl)
-            for _ in range(substeps):
-                t, ca = _rk4(t, ca, ca_feed[k], t_feed, tc, h, plant)
+            t, ca = advance(t, ca, xh, cov, ca_feed[k], t_feed, tc, plant, model, ctrl, substeps)
             u_prev = tc
             for j in range(nm - 1):  # warm start: the plan shifted by one step
                 moves[j] = moves[j + 1]
             moves[nm - 1] = 0.0
+    return out
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _simulate_batch_drl(
+    dist, r, ca_feed, t_feed, x0, p0, plant, model, ctrl, substeps, net, tc0, rate
+):
+    """Outputs ``(len(OUTPUTS), B, n)`` for disturbances ``dist`` ``(B, n)`` under the agent
+    ``net`` (an :class:`MLP`) acting every grid step (the agents' sample time is ``dt``) on
+    the card's observation (:func:`observe`), through the change-rate regulator
+    (:func:`regulate`, previous output ``tc0`` at t = 0, bound ``rate`` K per step)."""
+    batch, n = dist.shape
+    out = np.empty((len(OUTPUTS), batch, n))
+    for b in prange(batch):
+        t, ca = x0[0], x0[1]
+        xh = np.array([x0[0], x0[1], 0.0])
+        cov = p0 * np.eye(3)
+        work = np.empty(2 * net.dims.max())
+        obs = np.empty(7)
+        act = np.empty(net.low.size)
+        tc = tc0
+        for k in range(n):
+            rc = measure(ca, dist[b, k], xh, cov, ctrl)
+            observe(xh, r[k], ca_feed[k], t_feed, rc, obs)
+            mlp_act(net, obs, work, act)
+            tc = regulate(act[0], tc, rate)
+            _record(out, b, k, rc, r[k], ca, t, tc, ca_feed[k], xh)
+            if k == n - 1:
+                break
+            t, ca = advance(t, ca, xh, cov, ca_feed[k], t_feed, tc, plant, model, ctrl, substeps)
     return out
 
 
@@ -598,15 +691,54 @@ class CSTR(GridSystem):
         return dict(zip(OUTPUTS, out, strict=True))
 
 
+class CSTRDRL(CSTR):
+    """The CSTR loop under a trained agent (``cstr-ddpg``, ``cstr-ppo``, ``cstr-td3``): the
+    EKF of ``cstr-t`` (its MV input the regulated DRL ``Tc``), the agent every ``dt`` on
+    :func:`observe`'s observation, its action (K) through the change-rate regulator
+    (``regulator_tc0``, ``regulator_rate``) to the plant; outputs those of :class:`CSTR`."""
+
+    def __init__(self, params: CSTRParams, agent_id: str) -> None:
+        super().__init__(params)
+        self.name = agent_id
+        self.agent, self.agent_info = load_agent(agent_id)
+
+    def _simulate(self, u: F64) -> dict[str, F64]:
+        p = self.params
+        out = _simulate_batch_drl(
+            np.ascontiguousarray(u[:, :, 0]),
+            self._r,
+            self._ca_feed,
+            p.t_feed,
+            self._x0,
+            p.p0,
+            self._plant,
+            self._model,
+            self._ctrl,
+            p.substeps,
+            self.agent,
+            p.regulator_tc0,
+            p.regulator_rate,
+        )
+        return dict(zip(OUTPUTS, out, strict=True))
+
+
 # -- registration -------------------------------------------------------------------------------
 
 
-def make_cstr_t(**overrides: Any) -> Benchmark:
-    """The ``cstr-t`` entry; ``overrides`` replace fields of :class:`CSTRParams`."""
-    p = replace_params(CSTRParams(), overrides, benchmark="cstr-t")
-    system = CSTR(p)
+_INPUT_TEXT = (
+    "moving the reactor to high conversion (CA 8.57 -> 2); input: disturbance dist in "
+    "[0, 0.5] kgmol/m³ added to the measured concentration, 6 pieces of 5 s. "
+)
+_SPECS_TEXT = (
+    "S1: |r - (CA + dist)| <= 0.5 on [25, 30]; S1-rq2 is the Breach script's strict < 0.5 "
+    "(the RQ2 table), S1-rq1 the RQ1 script's window from 24.9 s."
+)
+
+
+def _benchmark(id: str, system: CSTR, description: str) -> Benchmark:
+    """A CSTR entry: the RQ2 inputs and the specs shared by every controller."""
     return Benchmark(
-        id="cstr-t",
+        id=id,
         system=system,
         inputs=InputSpec.uniform(system.inputs, PiecewiseConstant(6)),
         spec_texts={
@@ -616,15 +748,40 @@ def make_cstr_t(**overrides: Any) -> Benchmark:
             "S2": "alw_[25,30] (abs(error[t]) == 0)",
             "S3": "ev_[25,30] alw_[0,4] (abs(error[t]) <= 0.4)",
         },
-        description=(
-            "Exothermic CSTR (MathWorks nlmpc example) under a nonlinear MPC with an EKF, "
-            "moving the reactor to high conversion (CA 8.57 -> 2); input: disturbance dist "
-            "in [0, 0.5] kgmol/m³ added to the measured concentration, 6 pieces of 5 s. "
-            "S1: |r - (CA + dist)| <= 0.5 on [25, 30]; S1-rq2 is the Breach script's strict "
-            "< 0.5 (the RQ2 table), S1-rq1 the RQ1 script's window from 24.9 s."
-        ),
-        params=p,
+        description=description + _INPUT_TEXT + _SPECS_TEXT,
+        params=system.params,
     )
 
 
+def make_cstr_t(**overrides: Any) -> Benchmark:
+    """The ``cstr-t`` entry; ``overrides`` replace fields of :class:`CSTRParams`."""
+    p = replace_params(CSTRParams(), overrides, benchmark="cstr-t")
+    return _benchmark(
+        "cstr-t",
+        CSTR(p),
+        "Exothermic CSTR (MathWorks nlmpc example) under a nonlinear MPC with an EKF, ",
+    )
+
+
+def _drl_factory(agent_id: str) -> Any:
+    """The factory of the entry ``agent_id`` (the plant of :class:`CSTRParams`, overridable)."""
+
+    def make_cstr_drl(**overrides: Any) -> Benchmark:
+        p = replace_params(CSTRParams(), overrides, benchmark=agent_id)
+        algo = agent_id.split("-")[1].upper()
+        return _benchmark(
+            agent_id,
+            CSTRDRL(p, agent_id),
+            f"Exothermic CSTR (MathWorks nlmpc example) under the {algo} agent (coolant "
+            "temperature Tc every 0.1 s from the EKF estimate, r, CA_i, T_i and r - RC, "
+            "rate-limited to 5 K per step), ",
+        )
+
+    make_cstr_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace CSTRParams fields."
+    return make_cstr_drl
+
+
 register("cstr-t", make_cstr_t)
+for _agent in ("cstr-ddpg", "cstr-ppo", "cstr-td3"):
+    if _agent in available_agents():
+        register(_agent, _drl_factory(_agent))

@@ -119,22 +119,24 @@ RECIPES: dict[str, Recipe] = {
         algo="ddpg",
         steps=150_000,
         hyper=dict(
-            learning_rate=1e-4,
+            learning_rate=1e-3,
             gamma=0.99,
-            tau=1e-3,
-            batch_size=64,
+            tau=5e-3,
+            batch_size=256,
             buffer_size=1_000_000,
             learning_starts=1000,
+            n_steps=20,
         ),
         policy=dict(activation="tanh", net_arch=dict(pi=[3], qf=[50, 25])),
-        noise=("ou", 0.06),
+        noise=("ou", 0.01),
         note=(
             "card: actor 3-FC3-tanh-FC1, critic FC50-FC25 (+ action FC25), lr 1e-4 / 1e-3, "
-            "tau 1e-3, gamma 1.0, batch 64, buffer 1e6, OU sigma 0.3 (decay 1e-5). Here gamma "
-            "0.99 (gamma 1 with time-limit bootstrapping has no finite value), OU sigma 0.06 of "
-            "the normalised range (MATLAB's 0.3 in units of V would be 0.006 of the +-50 box, "
-            "too little to explore; 0.06 = 3 units of V), 150k steps (~500 episodes, about 15 "
-            "minutes on one core)."
+            "tau 1e-3, gamma 1.0, batch 64, buffer 1e6, OU sigma 0.3 (decay 1e-5), 5000 "
+            "episodes (1.5M steps). Here: 150k steps (a tenth), so lr 1e-3 for both, tau 5e-3 "
+            "and batch 256; gamma 0.99 (gamma 1 with time-limit bootstrapping has no finite "
+            "value); n-step 20 (the TD3 script's value; DDPG's is not in the card); OU sigma "
+            "0.01 of the normalised range (0.5 units of V: the reward band is 0.1 m, and one "
+            "0.1-s step of 5 units moves H by 0.125 m, so larger noise never lets it in)."
         ),
     ),
     "wtk-td3": Recipe(
@@ -142,22 +144,27 @@ RECIPES: dict[str, Recipe] = {
         algo="td3",
         steps=150_000,
         hyper=dict(
-            learning_rate=1e-4,
+            learning_rate=1e-3,
             gamma=0.95,
-            tau=1e-3,
-            batch_size=64,
+            tau=5e-3,
+            batch_size=256,
             buffer_size=1_000_000,
             learning_starts=1000,
             policy_delay=1,
+            n_steps=20,
+            target_policy_noise=0.004,
+            target_noise_clip=0.01,
         ),
         policy=dict(activation="tanh", net_arch=dict(pi=[3], qf=[50, 25]), weight_decay=1e-5),
-        noise=("normal", 0.06),
+        noise=("normal", 0.01),
         note=(
             "card: actor 3-FC3-tanh-FC1, two critics FC50-FC25, Adam lr 1e-4 both, L2 1e-5 / "
-            "2e-4, gamma 0.95, tau 1e-3, PolicyUpdateFrequency 1, batch 64, n-step 20; noise "
-            "and buffer MATLAB defaults. Here L2 1e-5 for both (one optimiser setting), "
-            "policy_delay 1, Gaussian exploration sigma 0.06 of the normalised range, no "
-            "n-step returns, 150k steps."
+            "2e-4, gamma 0.95, tau 1e-3, PolicyUpdateFrequency 1, batch 64, n-step 20; "
+            "exploration and target-smoothing noise MATLAB defaults (std 0.2, limits +-0.5, "
+            "in units of V). Here: 150k steps instead of 1.5M, so lr 1e-3, tau 5e-3, batch "
+            "256; L2 1e-5 for both (one optimiser); policy_delay 1, n-step 20; target noise "
+            "0.2 / clip 0.5 units of V (0.004 / 0.01 normalised); Gaussian exploration 0.01 "
+            "normalised (0.5 units of V, see wtk-ddpg)."
         ),
     ),
 }

@@ -139,6 +139,16 @@ def make_mlp(
     )
 
 
+@njit(cache=True, fastmath={"reassoc", "contract"})
+def _dot(a: F64, b: F64) -> float:
+    """``a . b``, vectorised (reassociated sums: differs from a sequential sum by rounding,
+    about 1e-16 relative)."""
+    s = 0.0
+    for i in range(a.size):
+        s += a[i] * b[i]
+    return s
+
+
 @njit(cache=True)
 def mlp_act(net: MLP, obs: F64, work: F64, action: F64) -> None:
     """Write the policy's action for ``obs`` (``n_obs``,) into ``action`` (``n_act``,).
@@ -161,11 +171,10 @@ def mlp_act(net: MLP, obs: F64, work: F64, action: F64) -> None:
         src = cur * width
         dst = (1 - cur) * width
         code = net.activations[layer]
+        x = work[src : src + n_in]
         for j in range(n_out):
-            s = net.biases[b_at + j]
             row = w_at + j * n_in
-            for i in range(n_in):
-                s += net.weights[row + i] * work[src + i]
+            s = net.biases[b_at + j] + _dot(net.weights[row : row + n_in], x)
             if code == RELU:
                 s = max(s, 0.0)
             elif code == TANH:
