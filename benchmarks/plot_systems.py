@@ -208,12 +208,80 @@ def plot_afc(ax) -> None:
     ax[0].set_title("afc-t: abstract fuel control, PI + feed-forward (random inputs, 5 pieces)")
 
 
+def plot_lr(ax) -> None:
+    """LR: x and y against the plan, and the lander's thrusts, for three starts."""
+    bench = make("lr-t")
+    t = bench.system.times
+    rand = _theta(bench)
+    cases = [
+        ("xpos0=-5", np.array([-5.0])),
+        (f"random xpos0={rand[0]:.2f}", rand),
+        ("xpos0=2", np.array([2.0])),
+    ]
+    for k, (label, theta) in enumerate(cases):
+        tr = bench.system.simulate(bench.inputs.signals(theta, t))
+        rho = robustness(bench.spec("S1-rq2"), tr)[0]
+        line = ax[0].plot(t, tr["x"][0], label=f"{label} (S1-rq2 {rho:+.3f})")[0]
+        ax[0].plot(t, tr["x_ref"][0], "--", color=line.get_color(), lw=0.8)
+        ax[1].plot(t, tr["y"][0], color=line.get_color())
+        ax[1].plot(t, tr["y_ref"][0], "--", color=line.get_color(), lw=0.8)
+        if k == 1:
+            ax[2].step(t, tr["u1"][0], where="post", label="u1 (left)")
+            ax[2].step(t, tr["u2"][0], where="post", label="u2 (right)")
+    for a in ax[:2]:
+        a.axvspan(14.8, 15.0, color="g", alpha=0.2, lw=0)
+    ax[0].set_ylabel("x [m]")
+    ax[0].legend(fontsize=7, loc="upper right")
+    ax[1].axhline(10.0, color="r", lw=0.8)
+    ax[1].set_ylabel("y [m] (dashed: plan)")
+    for limit in (0.0, 8.0):
+        ax[2].axhline(limit, color="r", lw=0.8)
+    ax[2].set_ylabel("thrust [N]")
+    ax[2].legend(fontsize=7, loc="upper left")
+    ax[0].set_title("lr-t: rocket landing, fuel-optimal plan (10 s) + LTV-QP lander")
+
+
+def plot_apv(ax) -> None:
+    """Parking valet: x and y errors against S1-rq2, the applied speed and steering."""
+    bench = make("apv-t")
+    t = bench.system.times
+    rand = _theta(bench)
+    cases = [
+        ("nominal start (4, 12)", np.array([4.0, 12.0])),
+        (f"random start ({rand[0]:.2f}, {rand[1]:.2f})", rand),
+    ]
+    for k, (label, theta) in enumerate(cases):
+        tr = bench.system.simulate(bench.inputs.signals(theta, t))
+        rho = robustness(bench.spec("S1-rq2"), tr)[0]
+        style = "-" if k == 0 else "--"
+        ax[0].plot(
+            t, tr["x_error"][0], style, color="C0", label=f"x_error, {label} (S1-rq2 {rho:+.2f})"
+        )
+        ax[0].plot(t, tr["y_error"][0], style, color="C1", label=f"y_error, {label}")
+        ax[1].plot(t, tr["v"][0], style, color="C2")
+        ax[2].plot(t, np.degrees(tr["delta"][0]), style, color="C3")
+        ax[2].plot(t, np.degrees(tr["theta"][0]), style, color="k", lw=0.8)
+    ax[0].axhline(1.0, color="r", lw=0.8, label="S1 threshold 1 m")
+    ax[0].set_ylim(0, 1.2)
+    ax[0].set_ylabel("error [m]")
+    ax[0].legend(fontsize=6, loc="upper right")
+    for limit in (-6.5, 6.5):
+        ax[1].axhline(limit, color="r", lw=0.8)
+    ax[1].set_ylabel("v [m/s]")
+    for limit in (-45, 45):
+        ax[2].axhline(limit, color="r", lw=0.8)
+    ax[2].set_ylabel("delta (colour), theta (black) [deg]")
+    ax[0].set_title("apv-t: parking valet, SCP plan + LTV-MPC tracker (plan re-solved per start)")
+
+
 #: id -> (number of panels, plotting function)
 PLOTS = {
     "acc-t": (4, plot_acc),
     "afc-t": (3, plot_afc),
+    "apv-t": (3, plot_apv),
     "cstr-t": (4, plot_cstr),
     "lka-t": (3, plot_lka),
+    "lr-t": (3, plot_lr),
     "sc-t": (3, plot_sc),
     "wt-t": (4, plot_wt),
     "wtk-t": (3, plot_wtk),

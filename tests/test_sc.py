@@ -40,7 +40,7 @@ def nominal_state():
     p = SCParams()
     x = np.zeros(N_STATES)
     x[[sc_module.X_P, sc_module.X_TW, sc_module.X_FA, sc_module.X_PM]] = p.p0, p.t_w0, p.f_cw, p.p0
-    return x, sc_module._plant_array(p), p.pid().as_array()
+    return x, sc_module.plant_array(p), p.pid().as_array()
 
 
 def test_nominal_point_is_the_cards_equilibrium():

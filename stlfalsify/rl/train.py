@@ -85,12 +85,17 @@ def _policy_kwargs(recipe: Recipe) -> dict[str, Any]:
     return kwargs
 
 
-def _action_noise(recipe: Recipe, n_act: int) -> Any:
+def _action_noise(recipe: Recipe, n_act: int, dt: float) -> Any:
+    """The recipe's exploration noise; an Ornstein-Uhlenbeck process steps at the agent's
+    sample time ``dt`` (s), as MATLAB's OU model does (SB3's default is 0.01)."""
     if recipe.noise is None:
         return None
     kind, sigma = recipe.noise
-    cls = OrnsteinUhlenbeckActionNoise if kind == "ou" else NormalActionNoise
-    return cls(mean=np.zeros(n_act), sigma=sigma * np.ones(n_act))
+    if kind == "ou":
+        return OrnsteinUhlenbeckActionNoise(
+            mean=np.zeros(n_act), sigma=sigma * np.ones(n_act), dt=dt
+        )
+    return NormalActionNoise(mean=np.zeros(n_act), sigma=sigma * np.ones(n_act))
 
 
 def _latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
@@ -107,7 +112,8 @@ def build_model(recipe: Recipe, env: Any, seed: int) -> BaseAlgorithm:
     algo = _ALGOS[recipe.algo]
     kwargs = dict(recipe.hyper)
     if issubclass(algo, OffPolicyAlgorithm):
-        kwargs["action_noise"] = _action_noise(recipe, env.action_space.shape[0])
+        dt = float(env.unwrapped.ts)
+        kwargs["action_noise"] = _action_noise(recipe, env.action_space.shape[0], dt)
     return algo(
         "MlpPolicy", env, policy_kwargs=_policy_kwargs(recipe), seed=seed, verbose=0, **kwargs
     )

@@ -70,6 +70,15 @@ The Kalman Riccati equation is solved by the structure-preserving doubling algor
 ZOH uses a Taylor scaling-and-squaring matrix exponential (both checked against scipy in the
 tests).
 
+DRL loops (``lka-ddpg``, ``lka-ppo``, ``lka-a2c``, ``lka-sac``, registered when their weights
+ship, :class:`LaneKeepingDRL`): the agent acts every 0.1 s on the card's observation
+``[int e1 dt, e1, int e2 dt, e2, e1', e2']`` (:func:`drl_observation`: Forward-Euler
+integrals, the continuous lane-error rates at the sample) and its steering passes the RL
+model's saturation ``[-0.5, 0.5]`` rad; plant, road, inputs, outputs and specs are those of
+``lka-t``. The MPC loop, the DRL kernel and the training environment
+(:mod:`stlfalsify.rl.envs.lka`) advance the plant with the same compiled functions
+(:func:`discretize`, :func:`advance`).
+
 Requirements: paper Table 2 with ``error1 = e1`` and ``error2 = e2``: ``S1``, ``S2`` (a metric:
 robustness = minus the largest error), ``S3`` (inner window truncated at 15 s, the monitor's
 default), ``S4`` (``phi3 = |e1| <= 0.5``), ``S5`` on ``v``, which the artifact never defines; it
@@ -90,7 +99,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from stlfalsify.errors import InputError
 from stlfalsify.signals import Constant, InputSignal, InputSpec
+from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
+from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.controllers.qp import (
     QP_INFEASIBLE,
     QP_OPTIMAL,
@@ -314,6 +325,48 @@ def lateral_model(vx, vehicle):
     return a, b
 
 
+@njit(cache=True)
+def discretize(vx, vehicle, dt):
+    """Exact zero-order-hold discretisation of :func:`lateral_model` at ``dt`` (s):
+    ``(ad (4, 4), bd (4, 1) steering column, bvd (4, 1) curvature column)``."""
+    a, b = lateral_model(vx, vehicle)
+    aug = np.zeros((N_X + 2, N_X + 2))
+    for i in range(N_X):
+        for j in range(N_X):
+            aug[i, j] = a[i, j] * dt
+        aug[i, N_X], aug[i, N_X + 1] = b[i, 0] * dt, b[i, 1] * dt
+    e = _expm(aug)
+    ad, bd, bvd = np.empty((N_X, N_X)), np.empty((N_X, 1)), np.empty((N_X, 1))
+    for i in range(N_X):
+        for j in range(N_X):
+            ad[i, j] = e[i, j]
+        bd[i, 0], bvd[i, 0] = e[i, N_X], e[i, N_X + 1]
+    return ad, bd, bvd
+
+
+@njit(cache=True)
+def advance(ad, bd, bvd, x, delta, rho, x_next):
+    """One sample of the ZOH plant: ``x_next[:4] = ad x[:4] + bd delta + bvd rho`` with the
+    steering ``delta`` (rad) and the curvature ``rho`` (1/m) held over it.
+
+    The closed loops (plant and MPC prediction), the DRL kernel and the DRL environment
+    (:mod:`stlfalsify.rl.envs.lka`) share it; entries of ``x`` beyond 4 are not read.
+    """
+    for i in range(N_X):
+        s = bd[i, 0] * delta + bvd[i, 0] * rho
+        for j in range(N_X):
+            s += ad[i, j] * x[j]
+        x_next[i] = s
+
+
+@njit(cache=True)
+def lane_rates(vx, x, rho):
+    """``(e1', e2')`` of the state ``x`` at curvature ``rho``: ``Vx e2 + Vy`` (m/s) and
+    ``r - Vx rho`` (rad/s), the continuous derivatives the DRL observation reads (the
+    ``e1``, ``e2`` rows of :func:`lateral_model`, which have no steering term)."""
+    return vx * x[X_E2] + x[X_VY], x[X_R] - vx * rho
+
+
 # -- controller -----------------------------------------------------------------------------
 
 _W_E1, _W_E2, _W_RATE, _U_MIN, _U_MAX, _MD_NOISE = range(6)
@@ -389,26 +442,15 @@ def kalman_gain(ad, bd, bvd, md_noise):
 
 @njit(cache=True)
 def controller(vx, vehicle, dt, p, m, ctl):
-    """The :class:`Controller` at speed ``vx`` (m/s): ZOH of :func:`lateral_model` at ``dt``
-    (s), ``p`` prediction and ``m`` control horizon (steps), ``ctl`` from
+    """The :class:`Controller` at speed ``vx`` (m/s): the ZOH plant (:func:`discretize`) at
+    ``dt`` (s), ``p`` prediction and ``m`` control horizon (steps), ``ctl`` from
     :meth:`LKAParams.controller`.
 
     Outputs ``y = [e1, e2]`` with reference 0, one measured disturbance (the curvature),
     hard steering bounds only: the arrays of ``LinearMPC(ad, bd, C, Bv=bvd, horizon=p,
     control_horizon=m, output_weights=[w1, w2], rate_weights=w_rate, u_min=..., u_max=...)``.
     """
-    a, b = lateral_model(vx, vehicle)
-    aug = np.zeros((N_X + 2, N_X + 2))
-    for i in range(N_X):
-        for j in range(N_X):
-            aug[i, j] = a[i, j] * dt
-        aug[i, N_X], aug[i, N_X + 1] = b[i, 0] * dt, b[i, 1] * dt
-    e = _expm(aug)
-    ad, bd, bvd = np.empty((N_X, N_X)), np.empty((N_X, 1)), np.empty((N_X, 1))
-    for i in range(N_X):
-        for j in range(N_X):
-            ad[i, j] = e[i, j]
-        bd[i, 0], bvd[i, 0] = e[i, N_X], e[i, N_X + 1]
+    ad, bd, bvd = discretize(vx, vehicle, dt)
     cab = np.zeros((p, 2))  # C A^j B and C A^j Bv, j = 0 .. p-1: the Markov parameters
     cabv = np.zeros((p, 2))
     s_x = np.zeros((2 * p, N_STATE))  # y(k+i) = [C A^i, E] xc + ..., rows 2 (i-1), 2 i - 1
@@ -516,13 +558,8 @@ def _closed_loop(vx, e1_0, e2_0, rho, vehicle, p, m, ctl, dt, full_state, out):
         out[_O_E1, k], out[_O_E2, k] = x[X_E1], x[X_E2]
         out[_O_DELTA, k], out[_O_RHO, k] = delta, rho[k]
         out[_O_VY, k], out[_O_R, k] = x[X_VY], x[X_R]
-        for i in range(N_X):
-            s = c.bd[i, 0] * delta + c.bvd[i, 0] * rho[k]
-            s_c = c.bd[i, 0] * delta + c.bvd[i, 0] * rho[k]
-            for j in range(N_X):
-                s += c.ad[i, j] * x[j]
-                s_c += c.ad[i, j] * xc[j]
-            x_next[i], xc_next[i] = s, s_c
+        advance(c.ad, c.bd, c.bvd, x, delta, rho[k], x_next)
+        advance(c.ad, c.bd, c.bvd, xc, delta, rho[k], xc_next)
         xc_next[N_X] = xc[N_X]
         x, x_next = x_next, x
         xc, xc_next = xc_next, xc
@@ -535,6 +572,59 @@ def _simulate_batch(vx, e1_0, e2_0, rho, vehicle, p, m, ctl, dt, full_state):
     out = np.empty((len(_KERNEL_ROWS), batch, n))
     for i in prange(batch):
         _closed_loop(vx[i], e1_0[i], e2_0[i], rho[i], vehicle, p, m, ctl, dt, full_state, out[:, i])
+    return out
+
+
+#: The DRL agents' steering saturation (rad): the Saturation block behind the RL Agent block.
+DRL_STEERING_LIMIT = 0.5
+#: Length of the DRL observation ``[int e1, e1, int e2, e2, e1', e2']``.
+N_OBS = 6
+
+
+@njit(cache=True)
+def drl_observation(vx, x, integral_e1, integral_e2, rho, obs):
+    """Write the card's observation ``[int e1 dt, e1, int e2 dt, e2, e1', e2']`` (m s, m,
+    rad s, rad, m/s, rad/s; unnormalised) of the state ``x`` at curvature ``rho`` into ``obs``
+    (6,); the integrals are the Forward-Euler ones, output before their update."""
+    e1_rate, e2_rate = lane_rates(vx, x, rho)
+    obs[0], obs[1] = integral_e1, x[X_E1]
+    obs[2], obs[3] = integral_e2, x[X_E2]
+    obs[4], obs[5] = e1_rate, e2_rate
+
+
+@njit(cache=True)
+def _closed_loop_drl(vx, e1_0, e2_0, rho, vehicle, dt, net, out):
+    """One run under the agent ``net`` (an :class:`MLP`) into ``out`` ``(len(_KERNEL_ROWS),
+    n)``: per sample, the observation (:func:`drl_observation`), the agent's steering
+    saturated to :data:`DRL_STEERING_LIMIT`, the integrators' Forward-Euler update and the
+    ZOH plant with the steering held over the sample (the agent's sample time is ``dt``)."""
+    n = rho.size
+    ad, bd, bvd = discretize(vx, vehicle, dt)
+    work, obs, act = np.empty(2 * net.dims.max()), np.empty(N_OBS), np.empty(1)
+    x, x_next = np.zeros(N_X), np.empty(N_X)
+    x[X_E1], x[X_E2] = e1_0, e2_0
+    integral_e1 = integral_e2 = 0.0
+    for k in range(n):
+        drl_observation(vx, x, integral_e1, integral_e2, rho[k], obs)
+        mlp_act(net, obs, work, act)
+        delta = min(max(act[0], -DRL_STEERING_LIMIT), DRL_STEERING_LIMIT)
+        out[_O_E1, k], out[_O_E2, k] = x[X_E1], x[X_E2]
+        out[_O_DELTA, k], out[_O_RHO, k] = delta, rho[k]
+        out[_O_VY, k], out[_O_R, k] = x[X_VY], x[X_R]
+        integral_e1 += dt * x[X_E1]
+        integral_e2 += dt * x[X_E2]
+        advance(ad, bd, bvd, x, delta, rho[k], x_next)
+        x, x_next = x_next, x
+
+
+@njit(cache=True, parallel=True)
+def _simulate_batch_drl(vx, e1_0, e2_0, rho, vehicle, dt, net):
+    """Kernel outputs ``(len(_KERNEL_ROWS), B, n)`` for ``B`` runs under the agent ``net``;
+    ``rho`` ``(B, n)``."""
+    batch, n = rho.shape
+    out = np.empty((len(_KERNEL_ROWS), batch, n))
+    for i in prange(batch):
+        _closed_loop_drl(vx[i], e1_0[i], e2_0[i], rho[i], vehicle, dt, net, out[:, i])
     return out
 
 
@@ -582,19 +672,36 @@ class LaneKeeping(GridSystem):
         )
 
     def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        name = self.name
         if not np.all(np.isfinite(u)):
-            raise InputError("lka-t: Vx, e1_initial and e2_initial must be finite")
+            raise InputError(f"{name}: Vx, e1_initial and e2_initial must be finite")
         if np.any(u != u[:, :1, :]):
-            raise InputError("lka-t: Vx, e1_initial and e2_initial are constants over the run")
+            raise InputError(f"{name}: Vx, e1_initial and e2_initial are constants over the run")
         vx, e1_0, e2_0 = (np.ascontiguousarray(u[:, 0, i]) for i in range(3))
         if not np.all(vx > 0):
-            raise InputError(f"lka-t: Vx must be positive, got {vx.min()}")
-        p = self.params
+            raise InputError(f"{name}: Vx must be positive, got {vx.min()}")
+        rho = self.road(vx)
+        rows = dict(zip(_KERNEL_ROWS, self._kernel(vx, e1_0, e2_0, rho), strict=True))
+        return {
+            "lateral_deviation": rows["e1"],
+            "relative_yaw_angle": rows["e2"],
+            "lat_error": np.abs(rows["e1"]),
+            "yaw_error": np.abs(rows["e2"]),
+            "v": np.repeat(vx[:, None], self.times.size, axis=1),
+            **rows,
+        }
+
+    def road(self, vx: F64) -> F64:
+        """The curvature (1/m) each run ``(B,)`` of speeds ``vx`` (m/s) sees, ``(B, n)``: the
+        ``curvature_speed`` profile, or each run's own when that is ``None``."""
         if self._road is None:
-            rho = road_curvature(vx, self.times, p.dt)
-        else:
-            rho = np.tile(self._road, (vx.size, 1))
-        out = _simulate_batch(
+            return road_curvature(vx, self.times, self.params.dt)
+        return np.tile(self._road, (vx.size, 1))
+
+    def _kernel(self, vx: F64, e1_0: F64, e2_0: F64, rho: F64) -> F64:
+        """The kernel rows ``(len(_KERNEL_ROWS), B, n)`` of the runs (the MPC loop)."""
+        p = self.params
+        return _simulate_batch(
             vx,
             e1_0,
             e2_0,
@@ -606,26 +713,41 @@ class LaneKeeping(GridSystem):
             p.dt,
             p.estimator == "full-state",
         )
-        rows = dict(zip(_KERNEL_ROWS, out, strict=True))
-        return {
-            "lateral_deviation": rows["e1"],
-            "relative_yaw_angle": rows["e2"],
-            "lat_error": np.abs(rows["e1"]),
-            "yaw_error": np.abs(rows["e2"]),
-            "v": np.repeat(vx[:, None], self.times.size, axis=1),
-            **rows,
-        }
+
+
+class LaneKeepingDRL(LaneKeeping):
+    """The LKA loop under a trained agent (``lka-ddpg``, ``lka-ppo``, ``lka-a2c``,
+    ``lka-sac``): every ``dt`` the agent reads ``[int e1, e1, int e2, e2, e1', e2']`` and
+    its action, saturated to ±:data:`DRL_STEERING_LIMIT`, is the steering; the plant, road,
+    inputs and outputs are those of :class:`LaneKeeping` (``steering`` is the saturated
+    action). The MPC fields of :class:`LKAParams` are not used."""
+
+    def __init__(self, params: LKAParams, agent_id: str) -> None:
+        super().__init__(params)
+        self.name = agent_id
+        self.agent, self.agent_info = load_agent(agent_id)
+
+    def _kernel(self, vx: F64, e1_0: F64, e2_0: F64, rho: F64) -> F64:
+        return _simulate_batch_drl(vx, e1_0, e2_0, rho, self._vehicle, self.params.dt, self.agent)
 
 
 # -- registration ---------------------------------------------------------------------------
 
 
-def make_lka_t(**overrides: Any) -> Benchmark:
-    """The ``lka-t`` entry; ``overrides`` replace fields of :class:`LKAParams`."""
-    p = replace_params(LKAParams(), overrides, benchmark="lka-t")
-    system = LaneKeeping(p)
+_INPUT_TEXT = (
+    "inputs: the constants Vx in [10, 25] m/s, e1_initial in [-0.5, 0.5] m, e2_initial in "
+    "[-0.1, 0.1] rad; road: double lane change at the 15 m/s profile. "
+)
+_SPECS_TEXT = (
+    "S1: |e1| <= 0.85 on [0, 15]; S1-rq2 is the Breach string (the RQ2 table), S1-rq1 the "
+    "RQ1 window."
+)
+
+
+def _benchmark(id: str, system: LaneKeeping, description: str) -> Benchmark:
+    """An LKA entry: the RQ2 inputs and the specs shared by every controller."""
     return Benchmark(
-        id="lka-t",
+        id=id,
         system=system,
         inputs=InputSpec.uniform(system.inputs, Constant()),
         spec_texts={
@@ -637,15 +759,40 @@ def make_lka_t(**overrides: Any) -> Benchmark:
             "S4": "phi3 := abs(e1[t]) <= 0.5; alw_[0,15] (not phi3 => ev_[0,1] phi3)",
             "S5": "ev_[0,15] (abs(v[t]) >= 1)",
         },
-        description=(
-            "Lane keeping assist (MathWorks example) under an adaptive MPC on the front "
-            "steering (|delta| <= 0.26 rad, horizon 10, built-in Kalman filter); inputs: the "
-            "constants Vx in [10, 25] m/s, e1_initial in [-0.5, 0.5] m, e2_initial in "
-            "[-0.1, 0.1] rad; road: double lane change at the 15 m/s profile. S1: |e1| <= 0.85 "
-            "on [0, 15]; S1-rq2 is the Breach string (the RQ2 table), S1-rq1 the RQ1 window."
-        ),
-        params=p,
+        description=description + _INPUT_TEXT + _SPECS_TEXT,
+        params=system.params,
     )
 
 
+def make_lka_t(**overrides: Any) -> Benchmark:
+    """The ``lka-t`` entry; ``overrides`` replace fields of :class:`LKAParams`."""
+    p = replace_params(LKAParams(), overrides, benchmark="lka-t")
+    return _benchmark(
+        "lka-t",
+        LaneKeeping(p),
+        "Lane keeping assist (MathWorks example) under an adaptive MPC on the front "
+        "steering (|delta| <= 0.26 rad, horizon 10, built-in Kalman filter); ",
+    )
+
+
+def _drl_factory(agent_id: str) -> Any:
+    """The factory of the entry ``agent_id`` (the plant of :class:`LKAParams`, overridable)."""
+
+    def make_lka_drl(**overrides: Any) -> Benchmark:
+        p = replace_params(LKAParams(), overrides, benchmark=agent_id)
+        algo = agent_id.split("-")[1].upper()
+        return _benchmark(
+            agent_id,
+            LaneKeepingDRL(p, agent_id),
+            f"Lane keeping assist (MathWorks example) under the {algo} agent (front steering "
+            "in [-0.5, 0.5] rad every 0.1 s from [int e1, e1, int e2, e2, e1', e2']); ",
+        )
+
+    make_lka_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace LKAParams fields."
+    return make_lka_drl
+
+
 register("lka-t", make_lka_t)
+for _agent in ("lka-ddpg", "lka-ppo", "lka-a2c", "lka-sac"):
+    if _agent in available_agents():
+        register(_agent, _drl_factory(_agent))

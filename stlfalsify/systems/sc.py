@@ -57,6 +57,15 @@ paper's RQ2 table; ``S1-rq1`` is the RQ1 script's window (samples from t = 29.9 
 inner window ``[t, t + 4]`` is truncated at the 35 s horizon (the monitor's default).
 ``S2`` (``|error| == 0``) is a metric: its robustness is minus the largest error. S4 and S5
 are not defined for SC.
+
+DRL loops (``sc-ddpg``, ``sc-ppo``, ``sc-a2c``, registered when their weights ship). The same
+plant (:func:`plant_rhs`, integrated by :func:`advance`, the function the DRL environment
+:mod:`stlfalsify.rl.envs.sc` steps) under a trained agent instead of the PI: every
+``agent_ts`` the agent reads ``[Tw, Fa, Q, Pm, Pm - P_ref]`` (:func:`observe`) and its action,
+limited to ``[agent_u_min, agent_u_max]`` (the model's Saturation block), is the offset ``u``
+added to ``F_cw``; ``u`` and the command ``clip(F_cw + u)`` are held until the next sample
+(zero-order hold), the plant is integrated by RK4 in between. The outputs are those of the
+traditional loop, ``u`` being the agent's saturated action.
 """
 
 from __future__ import annotations
@@ -69,7 +78,9 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
+from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
+from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.controllers.pid import STATE_SIZE, PIDParams, pid_law
 from stlfalsify.systems.registry import Benchmark, register, replace_params
 
@@ -105,6 +116,9 @@ class SCParams:
     horizon: float = 35.0  # s
     dt: float = 0.1  # s, grid and output sample period
     substeps: int = 1  # RK4 steps per grid interval
+    agent_ts: float = 0.1  # s, DRL agent sample time (DRL entries only; a multiple of dt)
+    agent_u_min: float = -1200.0  # kg/s, the DRL loop's Saturation on the agent's action
+    agent_u_max: float = 500.0  # kg/s
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -115,6 +129,11 @@ class SCParams:
                 raise ValueError(f"sc-t: {name} must be positive, got {getattr(self, name)}")
         if not (self.f_min < self.f_max and self.fs_min <= self.fs_max):
             raise ValueError("sc-t: need f_min < f_max and fs_min <= fs_max")
+        if not self.agent_u_min < self.agent_u_max:
+            raise ValueError("sc-t: need agent_u_min < agent_u_max")
+        ratio = self.agent_ts / self.dt
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ValueError(f"sc-t: agent_ts must be a multiple of dt, got {self.agent_ts}")
         if not (isinstance(self.substeps, int) and self.substeps >= 1):
             raise ValueError(f"sc-t: substeps must be a positive int, got {self.substeps!r}")
         steps = self.input_delay / self.dt
@@ -151,13 +170,31 @@ _PLANT_FIELDS = (
 )
 _VOL, _MCW, _TAU, _FCW, _TCW, _UAA, _UAB, _RGAS, _CP, _FMIN, _FMAX = range(len(_PLANT_FIELDS))
 X_P, X_TW, X_FA, X_PM, X_PID = 0, 1, 2, 3, 4  # state indices; the PI state starts at X_PID
+N_PLANT = X_PID  # plant states P, Tw, Fa, Pm (the DRL loop's whole state)
 N_STATES = X_PID + STATE_SIZE
+N_OBS = 5  # the DRL observation [Tw, Fa, Q, Pm, e]
 
 OUTPUTS = ("P", "Pm", "Out4", "P_ref", "error", "u", "Fcw", "Fa", "Tw", "Q", "Fs_plant")
 
 
-def _plant_array(p: SCParams) -> NDArray[np.float64]:
+def plant_array(p: SCParams) -> NDArray[np.float64]:
+    """The plant parameters of ``p`` as the float64 array the njit functions read."""
     return np.array([getattr(p, name) for name in _PLANT_FIELDS], dtype=np.float64)
+
+
+def initial_state(p: SCParams) -> NDArray[np.float64]:
+    """The closed-loop start ``[P, Tw, Fa, Pm, PI state]`` (the PI state 0; the DRL loop and
+    the environment use the first :data:`N_PLANT` entries)."""
+    x0 = np.zeros(N_STATES)
+    x0[[X_P, X_TW, X_FA, X_PM]] = p.p0, p.t_w0, p.f_cw, p.p0
+    return x0
+
+
+def setpoint(p: SCParams, times: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``P_ref`` (kPa) at ``times`` (s): ``p_ref_initial``, then ``p_ref_final`` from
+    ``p_ref_step_time`` on."""
+    after = times >= p.p_ref_step_time - 1e-9 * p.horizon
+    return np.where(after, p.p_ref_final, p.p_ref_initial)
 
 
 @njit(cache=True, error_model="numpy")
@@ -183,17 +220,72 @@ def _heat_flow(x, plant):
 
 
 @njit(cache=True, error_model="numpy")
-def _rhs(x, fs, p_ref, plant, pid, dx):
-    """Closed-loop derivatives into ``dx``; returns ``(u, Fcw, Q)`` at state ``x``."""
-    u = pid_law(x[X_PID:], pid, x[X_PM] - p_ref, dx[X_PID:])
-    f_cmd = min(max(plant[_FCW] + u, plant[_FMIN]), plant[_FMAX])
+def cooling_command(u, plant):
+    """The cooling-flow command ``clip(F_cw + u, f_min, f_max)`` (kg/s) for an offset ``u``."""
+    return min(max(plant[_FCW] + u, plant[_FMIN]), plant[_FMAX])
+
+
+@njit(cache=True, error_model="numpy")
+def plant_rhs(x, fs, f_cmd, plant, dx):
+    """Plant derivatives ``d[P, Tw, Fa, Pm]/dt`` into ``dx[:4]`` for steam flow ``fs`` and
+    cooling-flow command ``f_cmd`` (kg/s); returns ``Q`` (kW) at state ``x``.
+
+    The one plant model: the traditional loop (:func:`_rhs`), the DRL loop and the DRL
+    environment all evaluate it.
+    """
     q, tc = _heat_flow(x, plant)
     f_cond = q / _table(_LATENT, x[X_P])
     dx[X_P] = plant[_RGAS] / plant[_VOL] * (fs - f_cond) * tc
     dx[X_TW] = (q / plant[_CP] + x[X_FA] * (plant[_TCW] - x[X_TW])) / plant[_MCW]
     dx[X_FA] = (f_cmd - x[X_FA]) / plant[_TAU]
     dx[X_PM] = (x[X_P] - x[X_PM]) / (0.5 * plant[_TAU])
-    return u, f_cmd, q
+    return q
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs(x, fs, p_ref, plant, pid, dx):
+    """Closed-loop (plant + PI) derivatives into ``dx``; returns ``(u, Fcw, Q)`` at ``x``."""
+    u = pid_law(x[X_PID:], pid, x[X_PM] - p_ref, dx[X_PID:])
+    f_cmd = cooling_command(u, plant)
+    return u, f_cmd, plant_rhs(x, fs, f_cmd, plant, dx)
+
+
+@njit(cache=True, error_model="numpy")
+def advance(x, fs, f_cmd, duration, substeps, plant, stages):
+    """Integrate the plant state ``x`` (``[P, Tw, Fa, Pm]``, in place) over ``duration`` s
+    under held ``fs`` and ``f_cmd`` (kg/s): ``substeps`` RK4 steps of :func:`plant_rhs`.
+
+    ``stages`` is a ``(5, 4)`` scratch array. The DRL loop and the DRL environment
+    (:mod:`stlfalsify.rl.envs.sc`) share it.
+    """
+    h = duration / substeps
+    k1, k2, k3, k4, xs = stages[0], stages[1], stages[2], stages[3], stages[4]
+    for _ in range(substeps):
+        plant_rhs(x, fs, f_cmd, plant, k1)
+        for i in range(N_PLANT):
+            xs[i] = x[i] + 0.5 * h * k1[i]
+        plant_rhs(xs, fs, f_cmd, plant, k2)
+        for i in range(N_PLANT):
+            xs[i] = x[i] + 0.5 * h * k2[i]
+        plant_rhs(xs, fs, f_cmd, plant, k3)
+        for i in range(N_PLANT):
+            xs[i] = x[i] + h * k3[i]
+        plant_rhs(xs, fs, f_cmd, plant, k4)
+        for i in range(N_PLANT):
+            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True, error_model="numpy")
+def observe(x, p_ref, plant, obs):
+    """The DRL observation ``[Tw (°C), Fa (kg/s), Q (kW), Pm (kPa), Pm - P_ref (kPa)]`` of
+    plant state ``x`` into ``obs``; returns ``Q``."""
+    q = _heat_flow(x, plant)[0]
+    obs[0] = x[X_TW]
+    obs[1] = x[X_FA]
+    obs[2] = q
+    obs[3] = x[X_PM]
+    obs[4] = x[X_PM] - p_ref
+    return q
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -240,6 +332,45 @@ def _simulate_batch(fs, p_ref, x0, plant, pid, dt, substeps, delay):
     return out
 
 
+@njit(cache=True, parallel=True, error_model="numpy")
+def _simulate_batch_drl(fs, p_ref, x0, plant, net, u_lo, u_hi, every, dt, substeps, delay):
+    """Outputs ``(len(OUTPUTS), B, n)`` for steam flows ``fs`` ``(B, n)`` under the agent
+    ``net`` (an :class:`MLP`) acting every ``every`` grid steps; its action is limited to
+    ``[u_lo, u_hi]`` and held with the command ``clip(F_cw + u)`` until the next sample."""
+    batch, n = fs.shape
+    out = np.empty((len(OUTPUTS), batch, n))
+    for b in prange(batch):
+        x = x0[:N_PLANT].copy()
+        stages = np.empty((5, N_PLANT))
+        work = np.empty(2 * net.dims.max())
+        obs = np.empty(N_OBS)
+        act = np.empty(net.low.size)
+        u = f_cmd = 0.0
+        for k in range(n):
+            f = fs[b, k - delay] if k >= delay else 0.0
+            r = p_ref[k]
+            q = observe(x, r, plant, obs)
+            if k % every == 0:
+                mlp_act(net, obs, work, act)
+                u = min(max(act[0], u_lo), u_hi)
+                f_cmd = cooling_command(u, plant)
+            out[0, b, k] = x[X_P]
+            out[1, b, k] = x[X_PM]
+            out[2, b, k] = x[X_PM]
+            out[3, b, k] = r
+            out[4, b, k] = x[X_PM] - r
+            out[5, b, k] = u
+            out[6, b, k] = f_cmd
+            out[7, b, k] = x[X_FA]
+            out[8, b, k] = x[X_TW]
+            out[9, b, k] = q
+            out[10, b, k] = f
+            if k == n - 1:
+                break
+            advance(x, f, f_cmd, dt, substeps, plant, stages)
+    return out
+
+
 class SteamCondenser(GridSystem):
     """The ``sc-t`` closed loop. Input ``Fs`` (kg/s); outputs (on the grid):
 
@@ -256,12 +387,10 @@ class SteamCondenser(GridSystem):
             [InputSignal("Fs", p.fs_min, p.fs_max)], OUTPUTS, p.horizon, p.dt, name="sc-t"
         )
         self.params = p
-        self._plant = _plant_array(p)
+        self._plant = plant_array(p)
         self._pid = p.pid().as_array()
-        self._x0 = np.zeros(N_STATES)
-        self._x0[[X_P, X_TW, X_FA, X_PM]] = p.p0, p.t_w0, p.f_cw, p.p0
-        after = self.times >= p.p_ref_step_time - 1e-9 * p.horizon
-        self._p_ref = np.where(after, p.p_ref_final, p.p_ref_initial)
+        self._x0 = initial_state(p)
+        self._p_ref = setpoint(p, self.times)
         self._delay = round(p.input_delay / p.dt)
 
     def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
@@ -278,15 +407,43 @@ class SteamCondenser(GridSystem):
         return dict(zip(OUTPUTS, out, strict=True))
 
 
+class SteamCondenserDRL(SteamCondenser):
+    """The SC loop under a trained agent (``sc-ddpg``, ``sc-ppo``, ``sc-a2c``): every
+    ``agent_ts`` the agent's action (kg/s, limited to ``[agent_u_min, agent_u_max]``) is the
+    offset ``u`` on ``F_cw``; the outputs are those of :class:`SteamCondenser` (``u`` is the
+    saturated action)."""
+
+    def __init__(self, params: SCParams, agent_id: str) -> None:
+        super().__init__(params)
+        self.name = agent_id
+        self.agent, self.agent_info = load_agent(agent_id)
+        self._every = round(params.agent_ts / params.dt)
+
+    def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        p = self.params
+        out = _simulate_batch_drl(
+            np.ascontiguousarray(u[:, :, 0]),
+            self._p_ref,
+            self._x0,
+            self._plant,
+            self.agent,
+            p.agent_u_min,
+            p.agent_u_max,
+            self._every,
+            p.dt,
+            p.substeps,
+            self._delay,
+        )
+        return dict(zip(OUTPUTS, out, strict=True))
+
+
 # -- registration -------------------------------------------------------------------------
 
 
-def make_sc_t(**overrides: Any) -> Benchmark:
-    """The ``sc-t`` entry; ``overrides`` replace fields of :class:`SCParams`."""
-    p = replace_params(SCParams(), overrides, benchmark="sc-t")
-    system = SteamCondenser(p)
+def _benchmark(id: str, system: SteamCondenser, controller: str) -> Benchmark:
+    """An SC entry: the RQ2 inputs and the specs shared by every controller."""
     return Benchmark(
-        id="sc-t",
+        id=id,
         system=system,
         inputs=InputSpec.uniform(system.inputs, PiecewiseConstant(7)),
         spec_texts={
@@ -297,13 +454,39 @@ def make_sc_t(**overrides: Any) -> Benchmark:
             "S3": "ev_[30,35] alw_[0,4] (abs(error[t]) <= 0.4)",
         },
         description=(
-            "Steam condenser (Yi Cao) under a continuous PI pressure controller; input: steam "
+            f"Steam condenser (Yi Cao) under {controller}; input: steam "
             "flow Fs in [3.99, 4.01] kg/s, 7 pieces of 5 s; set-point 90 -> 87 kPa at 2 s. "
             "S1: |Pm - P_ref| <= 0.5 on [30, 35]; S1-rq2 is the artifact's Breach band "
             "86.5 <= Out4 <= 87.5 (the RQ2 table), S1-rq1 the RQ1 script's window."
         ),
-        params=p,
+        params=system.params,
     )
 
 
+def make_sc_t(**overrides: Any) -> Benchmark:
+    """The ``sc-t`` entry; ``overrides`` replace fields of :class:`SCParams`."""
+    p = replace_params(SCParams(), overrides, benchmark="sc-t")
+    return _benchmark("sc-t", SteamCondenser(p), "a continuous PI pressure controller")
+
+
+def _drl_factory(agent_id: str) -> Any:
+    """The factory of the entry ``agent_id`` (the plant of :class:`SCParams`, overridable)."""
+
+    def make_sc_drl(**overrides: Any) -> Benchmark:
+        p = replace_params(SCParams(), overrides, benchmark=agent_id)
+        algo = agent_id.split("-")[1].upper()
+        return _benchmark(
+            agent_id,
+            SteamCondenserDRL(p, agent_id),
+            f"the {algo} agent (cooling-flow offset on F_cw every 0.1 s from "
+            "[Tw, Fa, Q, Pm, Pm - P_ref])",
+        )
+
+    make_sc_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace SCParams fields."
+    return make_sc_drl
+
+
 register("sc-t", make_sc_t)
+for _agent in ("sc-ddpg", "sc-ppo", "sc-a2c"):
+    if _agent in available_agents():
+        register(_agent, _drl_factory(_agent))

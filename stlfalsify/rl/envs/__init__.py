@@ -4,7 +4,9 @@ observation, action, reward, termination and reset randomisation (card §6).
 
 Every module ``stlfalsify/rl/envs/<system>.py`` defines ``ENV`` (the environment class) and
 ``RECIPES`` (the training recipes of that system's agents, :mod:`stlfalsify.rl.recipes`); this
-package finds them by name. ``make_env(system, **options)`` builds one.
+package finds them by name. Every environment exposes ``ts``, the agent's sample time (s),
+which the training loop uses for time-correlated exploration noise.
+``make_env(system, **options)`` builds one.
 """
 
 from __future__ import annotations

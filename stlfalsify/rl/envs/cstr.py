@@ -73,7 +73,8 @@ class CSTREnv(gym.Env):
         dist_period: float = 5.0,
     ) -> None:
         self.params = p = params or CSTRParams()
-        self.max_steps = round(horizon / p.dt)
+        self.ts = p.dt  # s, the agent sample time
+        self.max_steps = round(horizon / self.ts)
         self.terminate = terminate
         self.dist_period = dist_period
         times = time_grid(horizon, p.dt)
