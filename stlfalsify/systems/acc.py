@@ -1,4 +1,4 @@
-"""``acc-t``: MathWorks' adaptive cruise control under its MPC (the ACC benchmark, RQ2-T).
+"""ACC: MathWorks' adaptive cruise control under its MPC (``acc-t``, RQ2-T) or a DRL agent.
 
 Plant. An ego car follows a lead car on a straight road. Both cars are the MathWorks
 example's longitudinal model, acceleration command -> ``1/(s (tau s + 1))`` -> velocity
@@ -57,6 +57,14 @@ Modelling choices (the card leaves the block's internals open; docs/systems.md):
   ``make("acc-t", **RQ1_SETTINGS)``: the RL models' MPC copy (horizon 50, behaviour 0.5),
   ``v0_lead = 25`` m/s, T = 30 s and 15 control points (RQ1's fresh value every 2 s).
 
+DRL loops (``acc-ddpg``, ``acc-td3``, ``acc-sac``, registered when their weights ship): the
+RQ2 RL models, no MPC. The agent (:func:`~stlfalsify.systems.controllers.mlp.mlp_act`) acts
+every ``dt`` on ``[v_set, d_rel, v_ego, d_safe, v_rel]`` (card §6.1, the Mux order), its
+action is saturated to ``[a_min, a_max]`` and held; the loop stops at the card's ``isdone``
+(the trace repeats its last sample from there; ``terminate=False`` for the evaluation models,
+``RQ1_DRL_SETTINGS``). The plant step :func:`advance`, :func:`observe` and :func:`is_done`
+are shared by both loops and the training environment (:mod:`stlfalsify.rl.envs.acc`).
+
 Requirements. ``S1`` ... ``S5`` are the paper's Table 2 with I = [0, 50] (windows are cut
 at the trace end, so they also read a 30-s RQ1 trace); ``S1-rq2`` is the Breach script's
 string (``d_safe`` written out, hard-coding 1.4 s and 10 m), the spec behind the RQ2 table.
@@ -74,7 +82,9 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
+from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
+from stlfalsify.systems.controllers.mlp import MLP, mlp_act
 from stlfalsify.systems.controllers.mpc import LinearMPC, MPCData, mpc_step
 from stlfalsify.systems.registry import Benchmark, register, replace_params
 
@@ -141,6 +151,21 @@ class ACCParams:
         return 10.0 ** (2.0 * self.controller_behavior - 2.0)
 
 
+@dataclass(frozen=True)
+class ACCDRLParams(ACCParams):
+    """Parameters of the DRL loops (``acc-ddpg``, ``acc-td3``, ``acc-sac``): the plant, grid and
+    input fields of :class:`ACCParams` (its MPC fields are unused; ``a_min`` / ``a_max`` are the
+    RL models' ``Saturation`` block) and ``terminate``: stop at the card's ``isdone``, as the
+    RQ2 RL models do (the RQ1 / RQ3 evaluation models never stop: ``RQ1_DRL_SETTINGS``)."""
+
+    terminate: bool = True
+
+
+#: Overrides for the RQ1 evaluation setting of a DRL entry (card §2.3, §6.1: the evaluation
+#: model ANDs ``isdone`` with 0): ``make("acc-ddpg", **RQ1_DRL_SETTINGS)``.
+RQ1_DRL_SETTINGS = {**RQ1_SETTINGS, "terminate": False}
+
+
 # -- plant --------------------------------------------------------------------------------
 
 X_LEAD, V_LEAD, A_LEAD, A_LEAD_CMD, X_EGO, V_EGO, A_EGO = range(7)
@@ -166,6 +191,40 @@ def _zoh(
     n, m = b.shape
     e = scipy.linalg.expm(np.block([[a, b], [np.zeros((m, n + m))]]) * dt)
     return np.ascontiguousarray(e[:n, :n]), np.ascontiguousarray(e[:n, n:])
+
+
+@njit(cache=True)
+def advance(x, x_next, a_plant, b_plant, u_lead, a_ego):
+    """Write into ``x_next`` (7,) the plant state one ``dt`` after ``x`` (7,) under the held
+    lead command ``u_lead`` and ego command ``a_ego`` (m/s²): ``A x + B [u_lead, a_ego]``
+    with the exact ZOH matrices of :func:`plant_matrices`.
+
+    The MPC loop, the DRL loop and the DRL environment (:mod:`stlfalsify.rl.envs.acc`) share it.
+    """
+    for i in range(x.size):
+        s = b_plant[i, 0] * u_lead + b_plant[i, 1] * a_ego
+        for j in range(x.size):
+            s += a_plant[i, j] * x[j]
+        x_next[i] = s
+
+
+@njit(cache=True)
+def observe(x, v_set, t_gap, d_default, obs):
+    """Write the DRL observation ``[v_set, d_rel, v_ego, d_safe, v_rel]`` (m/s, m, m/s, m,
+    m/s; card §6.1, the Mux order) of the plant state ``x`` into ``obs`` (5,)."""
+    obs[0] = v_set
+    obs[1] = x[X_LEAD] - x[X_EGO]
+    obs[2] = x[V_EGO]
+    obs[3] = d_default + t_gap * x[V_EGO]
+    obs[4] = x[V_LEAD] - x[V_EGO]
+
+
+@njit(cache=True)
+def is_done(x, t_gap, d_default):
+    """The RL models' ``isdone`` (card §6.1) at the plant state ``x``: a collision
+    (``d_rel < 0``), a reversing ego (``v_ego < 0``) or ``d_rel - d_safe < -10`` m."""
+    d_rel = x[X_LEAD] - x[X_EGO]
+    return d_rel < 0.0 or x[V_EGO] < 0.0 or d_rel - (d_default + t_gap * x[V_EGO]) < -10.0
 
 
 # -- controller ---------------------------------------------------------------------------
@@ -217,6 +276,28 @@ OUTPUTS = (
     "spacing_mode",
     "qp_status",
 )
+#: Outputs of the DRL loops: those of ``acc-t`` with ``qp_status`` (no QP) replaced by
+#: ``isdone`` (1 where the card's termination condition holds).
+DRL_OUTPUTS = (*OUTPUTS[:-1], "isdone")
+
+
+@njit(cache=True)
+def _record(out, b, k, x, a_cmd, t_gap, d_default, spacing_mode, last):
+    """Write the outputs of trace ``b`` at sample ``k``: the signals of the plant state
+    ``x``, the command ``a_cmd`` (m/s²), ``spacing_mode`` (bool) and the last output
+    (``qp_status`` or ``isdone``) ``last``, in the order of :data:`OUTPUTS`."""
+    out[0, b, k] = x[X_LEAD] - x[X_EGO]
+    out[1, b, k] = d_default + t_gap * x[V_EGO]
+    out[2, b, k] = x[V_EGO]
+    out[3, b, k] = x[V_LEAD]
+    out[4, b, k] = x[V_LEAD] - x[V_EGO]
+    out[5, b, k] = a_cmd
+    out[6, b, k] = x[A_EGO]
+    out[7, b, k] = x[A_LEAD]
+    out[8, b, k] = x[X_EGO]
+    out[9, b, k] = x[X_LEAD]
+    out[10, b, k] = 1.0 if spacing_mode else 0.0
+    out[11, b, k] = last
 
 
 @njit(cache=True, parallel=True)
@@ -247,30 +328,75 @@ def _simulate_batch(u_lead, x0, a_plant, b_plant, speed: MPCData, spacing: MPCDa
             xc[0], xc[1], xc[2], xc[3] = d_rel, x[V_EGO], x[A_EGO], x[V_LEAD]
             data = spacing if spacing_mode else speed
             a_cmd, status, _ = mpc_step(data, xc, r, no_md, a_cmd, memory)
-            out[0, b, k] = d_rel
-            out[1, b, k] = d_safe
-            out[2, b, k] = x[V_EGO]
-            out[3, b, k] = x[V_LEAD]
-            out[4, b, k] = x[V_LEAD] - x[V_EGO]
-            out[5, b, k] = a_cmd[0]
-            out[6, b, k] = x[A_EGO]
-            out[7, b, k] = x[A_LEAD]
-            out[8, b, k] = x[X_EGO]
-            out[9, b, k] = x[X_LEAD]
-            out[10, b, k] = 1.0 if spacing_mode else 0.0
-            out[11, b, k] = status
+            _record(out, b, k, x, a_cmd[0], t_gap, d_default, spacing_mode, status)
             if k == n - 1:
                 break
-            for i in range(nx):
-                s = b_plant[i, 0] * u_lead[b, k] + b_plant[i, 1] * a_cmd[0]
-                for j in range(nx):
-                    s += a_plant[i, j] * x[j]
-                x_next[i] = s
+            advance(x, x_next, a_plant, b_plant, u_lead[b, k], a_cmd[0])
             x, x_next = x_next, x
     return out
 
 
-class AdaptiveCruiseControl(GridSystem):
+@njit(cache=True, parallel=True)
+def _simulate_batch_drl(u_lead, x0, a_plant, b_plant, net: MLP, consts, terminate):
+    """Outputs ``(len(DRL_OUTPUTS), B, n)`` for lead commands ``u_lead`` ``(B, n)`` under the
+    agent ``net``, which acts at every grid sample on the observation of :func:`observe`.
+
+    ``consts = [v_set, t_gap, d_default, a_min, a_max]``; the action passes the RL models'
+    ``Saturation`` block ``[a_min, a_max]`` and is held over the sample (the agent block is
+    direct feedthrough). ``spacing_mode`` is the MPC's mode rule ``d_rel < d_safe``
+    (informative: the agent has no modes). With ``terminate`` the loop stops at the first
+    sample where :func:`is_done` holds, as the RQ2 RL models do, and every later sample
+    repeats that one (so robustness reads the truncated trace).
+    """
+    v_set, t_gap, d_default, a_min, a_max = consts[0], consts[1], consts[2], consts[3], consts[4]
+    batch, n = u_lead.shape
+    nx = x0.size
+    n_out = len(DRL_OUTPUTS)
+    out = np.empty((n_out, batch, n))
+    for b in prange(batch):
+        x = x0.copy()
+        x_next = np.empty(nx)
+        work = np.empty(2 * net.dims.max())
+        obs = np.empty(5)
+        act = np.empty(1)
+        stopped = False
+        for k in range(n):
+            if stopped:
+                for i in range(n_out):
+                    out[i, b, k] = out[i, b, k - 1]
+                continue
+            observe(x, v_set, t_gap, d_default, obs)
+            mlp_act(net, obs, work, act)
+            a_cmd = min(max(act[0], a_min), a_max)
+            done = is_done(x, t_gap, d_default)
+            _record(out, b, k, x, a_cmd, t_gap, d_default, obs[1] < obs[3], 1.0 if done else 0.0)
+            stopped = terminate and done
+            if k == n - 1:
+                break
+            advance(x, x_next, a_plant, b_plant, u_lead[b, k], a_cmd)
+            x, x_next = x_next, x
+    return out
+
+
+class _ACCLoop(GridSystem):
+    """What the MPC and DRL loops share: the input ``in_lead``, the grid, the exact plant
+    matrices and the initial state of :class:`ACCParams`."""
+
+    def __init__(self, params: ACCParams, outputs: tuple[str, ...], name: str) -> None:
+        p = params
+        super().__init__(
+            [InputSignal("in_lead", p.u_lead_min, p.u_lead_max)],
+            outputs,
+            p.horizon,
+            p.dt,
+            name=name,
+        )
+        self.params = p
+        self._a, self._b = plant_matrices(p)
+        self._x0 = np.array([p.x0_lead, p.v0_lead, 0.0, 0.0, p.x0_ego, p.v0_ego, 0.0])
+
+
+class AdaptiveCruiseControl(_ACCLoop):
     """The ``acc-t`` closed loop. Input ``in_lead`` (m/s²); outputs (on the grid):
 
     ``d_rel`` (``x_lead - x_ego``, m), ``d_safe`` (``d_default + t_gap v_ego``, m),
@@ -283,19 +409,9 @@ class AdaptiveCruiseControl(GridSystem):
     """
 
     def __init__(self, params: ACCParams) -> None:
-        p = params
-        super().__init__(
-            [InputSignal("in_lead", p.u_lead_min, p.u_lead_max)],
-            OUTPUTS,
-            p.horizon,
-            p.dt,
-            name="acc-t",
-        )
-        self.params = p
-        self._a, self._b = plant_matrices(p)
-        self.speed_mpc, self.spacing_mpc = build_mpc(p, False), build_mpc(p, True)
-        self._x0 = np.array([p.x0_lead, p.v0_lead, 0.0, 0.0, p.x0_ego, p.v0_ego, 0.0])
-        self._consts = np.array([p.v_set, p.t_gap, p.d_default])
+        super().__init__(params, OUTPUTS, "acc-t")
+        self.speed_mpc, self.spacing_mpc = build_mpc(params, False), build_mpc(params, True)
+        self._consts = np.array([params.v_set, params.t_gap, params.d_default])
 
     def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
         out = _simulate_batch(
@@ -309,6 +425,34 @@ class AdaptiveCruiseControl(GridSystem):
             self.params.mpc_horizon,
         )
         return dict(zip(OUTPUTS, out, strict=True))
+
+
+class AdaptiveCruiseControlDRL(_ACCLoop):
+    """The ACC loop under a trained agent (``acc-ddpg``, ``acc-td3``, ``acc-sac``): the RQ2 RL
+    models (``ACC_RL_breach.slx``), no MPC. Every ``dt`` the agent maps
+    ``[v_set, d_rel, v_ego, d_safe, v_rel]`` to ``a_ego``, saturated to ``[a_min, a_max]``;
+    with ``params.terminate`` the trace freezes at the card's ``isdone``. Outputs
+    :data:`DRL_OUTPUTS`: those of :class:`AdaptiveCruiseControl` (``a_ego`` the saturated
+    action), with ``isdone`` (0/1) instead of ``qp_status``.
+    """
+
+    def __init__(self, params: ACCDRLParams, agent_id: str) -> None:
+        super().__init__(params, DRL_OUTPUTS, agent_id)
+        self.agent, self.agent_info = load_agent(agent_id)
+        p = params
+        self._consts = np.array([p.v_set, p.t_gap, p.d_default, p.a_min, p.a_max])
+
+    def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        out = _simulate_batch_drl(
+            np.ascontiguousarray(u[:, :, 0]),
+            self._x0,
+            self._a,
+            self._b,
+            self.agent,
+            self._consts,
+            self.params.terminate,
+        )
+        return dict(zip(DRL_OUTPUTS, out, strict=True))
 
 
 # -- registration -------------------------------------------------------------------------
@@ -326,23 +470,55 @@ def _specs(p: ACCParams) -> dict[str, str]:
     }
 
 
-def make_acc_t(**overrides: Any) -> Benchmark:
-    """The ``acc-t`` entry; ``overrides`` replace fields of :class:`ACCParams`."""
-    p = replace_params(ACCParams(), overrides, benchmark="acc-t")
-    system = AdaptiveCruiseControl(p)
+def _benchmark(id: str, system: _ACCLoop, controller: str, settings: str) -> Benchmark:
+    """An ACC entry: the RQ2 inputs and the specs shared by every controller; ``settings``
+    names the overrides of the RQ1 evaluation setting."""
+    p = system.params
     return Benchmark(
-        id="acc-t",
+        id=id,
         system=system,
         inputs=InputSpec.uniform(system.inputs, PiecewiseConstant(p.control_points)),
         spec_texts=_specs(p),
         description=(
-            "Adaptive cruise control (MathWorks example) under its MPC with speed / spacing "
-            "modes; input: lead-car acceleration command in_lead in [-1, 1] m/s², 10 pieces "
-            "of 5 s (RQ2). S1: d_rel >= d_safe = 10 + 1.4 v_ego on [0, 50]; S1-rq2 is the "
-            "Breach string; RQ1_SETTINGS give the RQ1 evaluation setting."
+            f"Adaptive cruise control (MathWorks example) under {controller}; input: lead-car "
+            "acceleration command in_lead in [-1, 1] m/s², 10 pieces of 5 s (RQ2). S1: "
+            "d_rel >= d_safe = 10 + 1.4 v_ego on [0, 50]; S1-rq2 is the Breach string; "
+            f"{settings} give the RQ1 evaluation setting."
         ),
         params=p,
     )
 
 
+def make_acc_t(**overrides: Any) -> Benchmark:
+    """The ``acc-t`` entry; ``overrides`` replace fields of :class:`ACCParams`."""
+    p = replace_params(ACCParams(), overrides, benchmark="acc-t")
+    return _benchmark(
+        "acc-t", AdaptiveCruiseControl(p), "its MPC with speed / spacing modes", "RQ1_SETTINGS"
+    )
+
+
+def _drl_factory(agent_id: str) -> Any:
+    """The factory of the entry ``agent_id`` (the plant of :class:`ACCDRLParams`,
+    overridable)."""
+
+    def make_acc_drl(**overrides: Any) -> Benchmark:
+        p = replace_params(ACCDRLParams(), overrides, benchmark=agent_id)
+        system = AdaptiveCruiseControlDRL(p, agent_id)
+        low, high = system.agent.low[0], system.agent.high[0]
+        algo = agent_id.split("-")[1].upper()
+        return _benchmark(
+            agent_id,
+            system,
+            f"the {algo} agent (a_ego in [{low:g}, {high:g}] m/s² every 0.1 s from [v_set, "
+            f"d_rel, v_ego, d_safe, v_rel], {'' if p.terminate else 'not '}stopping at isdone)",
+            "RQ1_DRL_SETTINGS",
+        )
+
+    make_acc_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace ACCDRLParams fields."
+    return make_acc_drl
+
+
 register("acc-t", make_acc_t)
+for _agent in ("acc-ddpg", "acc-td3", "acc-sac"):
+    if _agent in available_agents():
+        register(_agent, _drl_factory(_agent))
