@@ -1,29 +1,34 @@
-"""Simulation speed of the traditional-controller benchmarks (registered ids ending in ``-t``).
+"""Simulation speed of the benchmark closed loops: traditional (``-t``) and DRL entries.
 
 What it measures
 ----------------
-For every registered benchmark id that ends in ``-t`` (entries added later appear by
-themselves), on inputs drawn uniformly from the entry's default input box:
+For every registered benchmark id (entries added later appear by themselves; DRL entries
+exist once their trained weights ship), on inputs drawn uniformly from the entry's default
+input box, **a new input for every timed simulation** (so ``lr-t`` and ``apv-t``, which plan
+per start, pay their planner every time, as in a falsification run):
 
 * **ms / sim, 1 core**: one simulation (batch of 1) through ``System.simulate`` with
   ``numba.set_num_threads(1)``, after a warm-up call (compilation or cache load), median of
   ``--repeat`` runs; and the rate ``1000 / (ms / sim)`` in simulations per second;
 * **batch sims/s**: simulations per second for one batch of ``--batch`` (100) simulations on
   one numba thread and on all numba threads (2 on the 2-core reference machine), median of
-  ``--batch-repeat`` runs; the ratio "batch / 1-core" divides the all-threads rate by the
+  ``--batch-repeat`` batches; the ratio "batch / 1-core" divides the all-threads rate by the
   single-core rate;
 * **paper s / sim**: Simulink's seconds per simulation in the paper's RQ2 table (Table 3 mean
   time / mean #sim of the successful trials, per tool), where the system's reference card
-  gives them, and how many times faster one simulation runs here.
+  gives them, and how many times faster one simulation runs here;
+* **vs -t**: a DRL entry's ms / sim divided by its traditional entry's, measured in the same
+  run.
 
-Targets (PASS/FAIL, informational: the exit code is 0): ``sc-t`` and ``wtk-t`` at most
-0.5 ms per simulation on one core; every batch at least 1.7x the single-core rate. The
-header prints the 1-minute load average: the batch target needs otherwise idle cores.
+Targets (PASS/FAIL, informational: the exit code is 0): the per-entry single-core budgets of
+``SINGLE_TARGET_MS``; every batch at least 1.7x the single-core rate; every DRL loop at most
+1.5x its traditional loop. The header prints the 1-minute load average: the figures need
+otherwise idle cores.
 
 Usage
 -----
-    python benchmarks/simulation_speed.py                 # every *-t entry
-    python benchmarks/simulation_speed.py --ids sc-t --repeat 500
+    python benchmarks/simulation_speed.py                 # every entry
+    python benchmarks/simulation_speed.py --ids sc-t wtk-t --repeat 500
 """
 
 from __future__ import annotations
@@ -98,36 +103,49 @@ SINGLE_TARGET_MS = {
     "wt-t": 20.0,
     "wtk-t": 0.5,
 }
+#: A DRL closed loop may cost at most this multiple of its traditional loop per simulation.
+DRL_TARGET = 1.5
 #: The batch on all cores must reach this multiple of the single-core rate.
 BATCH_TARGET = 1.7
 
 
-def median_seconds(fn, repeat: int) -> float:
-    """Median wall time of ``repeat`` calls of ``fn()``, s."""
+def median_seconds(calls: list) -> float:
+    """Median wall time of the calls (each a zero-argument function), s."""
     times = []
-    for _ in range(repeat):
+    for fn in calls:
         start = time.perf_counter()
         fn()
         times.append(time.perf_counter() - start)
     return statistics.median(times)
 
 
-def measure(bench_id: str, batch: int, repeat: int, batch_repeat: int) -> dict[str, float]:
-    """Single-core ms per simulation and batch rates (sims/s, 1 thread and all) of one entry."""
-    bench = make(bench_id)
+def fresh_inputs(bench, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` input arrays drawn uniformly from the entry's box (shape ``(n, samples, m)``)."""
     box = bench.inputs.bounds
-    theta = np.random.default_rng(0).uniform(box[:, 0], box[:, 1], (batch, bench.inputs.dim))
-    u = bench.inputs.signals(theta, bench.system.times)
-    one = u[:1]
+    theta = rng.uniform(box[:, 0], box[:, 1], (n, bench.inputs.dim))
+    return bench.inputs.signals(theta, bench.system.times)
+
+
+def measure(bench_id: str, batch: int, repeat: int, batch_repeat: int) -> dict[str, float]:
+    """Single-core ms per simulation and batch rates (sims/s, 1 thread and all) of one entry.
+
+    Every timed simulation gets a new input, so entries that plan per start (``lr-t``,
+    ``apv-t``) pay their planner as a falsification run does (no plan-cache hits)."""
+    bench = make(bench_id)
+    rng = np.random.default_rng(0)
+    sim = bench.system.simulate
     threads = numba.config.NUMBA_NUM_THREADS
     try:
         numba.set_num_threads(1)
-        bench.system.simulate(one)  # compile or load from cache
-        single = median_seconds(lambda: bench.system.simulate(one), repeat)
-        batched_1 = median_seconds(lambda: bench.system.simulate(u), batch_repeat)
+        sim(fresh_inputs(bench, 1, rng))  # compile or load from cache
+        singles = fresh_inputs(bench, repeat, rng)
+        single = median_seconds([lambda i=i: sim(singles[i : i + 1]) for i in range(repeat)])
+        batches = [fresh_inputs(bench, batch, rng) for _ in range(batch_repeat)]
+        batched_1 = median_seconds([lambda u=u: sim(u) for u in batches])
         numba.set_num_threads(threads)
-        bench.system.simulate(u)
-        batched = median_seconds(lambda: bench.system.simulate(u), batch_repeat)
+        sim(fresh_inputs(bench, batch, rng))
+        batches = [fresh_inputs(bench, batch, rng) for _ in range(batch_repeat)]
+        batched = median_seconds([lambda u=u: sim(u) for u in batches])
     finally:
         numba.set_num_threads(threads)
     return {
@@ -154,7 +172,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeat", type=int, default=200, help="single-simulation runs (200)")
     parser.add_argument("--batch-repeat", type=int, default=20, help="batch runs (20)")
     args = parser.parse_args(argv)
-    ids = args.ids or [i for i in list_benchmarks() if i.endswith("-t")]
+    ids = args.ids or sorted(
+        (i for i in list_benchmarks() if i != "demo-tank"), key=lambda i: (i.split("-")[0], i)
+    )
     threads = numba.config.NUMBA_NUM_THREADS
     load = os.getloadavg()[0]
     print(f"numba {numba.__version__}, {threads} threads, batch {args.batch}, load {load:.2f}")
@@ -163,13 +183,17 @@ def main(argv: list[str] | None = None) -> None:
     header = (
         f"{'id':<10} {'ms/sim 1 core':>13} {'sims/s 1 core':>13} {'batch 1 thread':>14} "
         f"{'batch sims/s':>13} "
-        f"{'batch/1-core':>12} {'paper s/sim':>13} {'speed-up':>10}"
+        f"{'batch/1-core':>12} {'paper s/sim':>13} {'speed-up':>10} {'vs -t':>6}"
     )
     print(header)
     print("-" * len(header))
     verdicts = []
+    single_ms: dict[str, float] = {}
     for bench_id in ids:
         r = measure(bench_id, args.batch, args.repeat, args.batch_repeat)
+        single_ms[bench_id] = r["ms"]
+        traditional = bench_id.split("-")[0] + "-t"
+        vs_t = single_ms.get(traditional) if bench_id != traditional else None
         ratio = r["batch_rate"] / r["rate"]
         paper = paper_seconds(bench_id)
         paper_txt = "-" if paper is None else f"{paper[0]:.2f}-{paper[1]:.2f}"
@@ -177,8 +201,16 @@ def main(argv: list[str] | None = None) -> None:
         print(
             f"{bench_id:<10} {r['ms']:>13.3f} {r['rate']:>13,.0f} {r['batch_rate_1']:>14,.0f} "
             f"{r['batch_rate']:>13,.0f} "
-            f"{ratio:>12.2f} {paper_txt:>13} {speedup:>10}"
+            f"{ratio:>12.2f} {paper_txt:>13} {speedup:>10} "
+            f"{'-' if vs_t is None else format(r['ms'] / vs_t, '.2f'):>6}"
         )
+        if vs_t is not None:
+            verdicts.append(
+                (
+                    f"{bench_id}: <= {DRL_TARGET}x {traditional} per simulation",
+                    r["ms"] <= DRL_TARGET * vs_t,
+                )
+            )
         if bench_id in SINGLE_TARGET_MS:
             target = SINGLE_TARGET_MS[bench_id]
             verdicts.append((f"{bench_id}: <= {target} ms / sim on 1 core", r["ms"] <= target))
