@@ -65,3 +65,14 @@ def test_train_resumes_from_checkpoint_and_exports(tmp_path, monkeypatch):
     np.testing.assert_allclose(mlp_act_batch(net, check["obs"]), check["act"], atol=1e-5)
     rows = (tmp_path / "rewards.csv").read_text().splitlines()
     assert rows[0] == "episode,steps,reward,length" and len(rows) == second.episodes + 1
+
+
+def test_average_reward_stop_criterion_ends_training_early(tmp_path, monkeypatch):
+    from stlfalsify.rl.envs import wtk
+
+    recipe = Recipe(system="wtk", algo="td3", steps=5000, hyper=SMALL["td3"],
+                    policy=dict(net_arch=[8]), noise=("normal", 0.1), stop_reward=-1e9,
+                    stop_window=3)  # fmt: skip
+    monkeypatch.setitem(wtk.RECIPES, "wtk-td3", recipe)
+    result = train("wtk-td3", out=tmp_path, progress=False, eval_episodes=1)
+    assert result.episodes == 3 and result.steps < 5000

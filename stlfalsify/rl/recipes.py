@@ -47,7 +47,10 @@ class Recipe:
     serialisable form (``activation`` ``"relu"``/``"tanh"``, ``net_arch``, optional
     ``weight_decay``); ``noise``: ``(kind, sigma)`` with ``kind`` ``"ou"`` or ``"normal"`` and
     ``sigma`` in normalised action units, or ``None``; ``env_options``: keyword arguments of
-    the environment; ``note``: what was carried over and what was chosen.
+    the environment; ``stop_reward``: MATLAB's ``StopTrainingCriteria = "AverageReward"``:
+    training ends early once the mean reward of the last ``stop_window`` training episodes
+    (MATLAB's ``ScoreAveragingWindowLength``) reaches it (``None``: train all ``steps``);
+    ``note``: what was carried over and what was chosen.
     """
 
     system: str
@@ -57,6 +60,8 @@ class Recipe:
     policy: dict[str, Any] = field(default_factory=dict)
     noise: tuple[str, float] | None = None
     env_options: dict[str, Any] = field(default_factory=dict)
+    stop_reward: float | None = None
+    stop_window: int = 20
     note: str = ""
 
 

@@ -7,7 +7,8 @@ ddpg --seed 0 --out runs/wtk-ddpg``) does, in ``out``:
    ``Monitor`` (``train.monitor.csv``: one row per finished episode);
 2. resumes from the newest checkpoint in ``out/checkpoints`` when there is one (model and,
    for off-policy algorithms, the replay buffer), else creates the model with ``seed``;
-3. trains until ``steps`` environment steps in total, writing a checkpoint every
+3. trains until ``steps`` environment steps in total (or until the recipe's average-reward
+   stop criterion holds), writing a checkpoint every
    ``checkpoint_every`` steps, with a progress bar (steps, episodes, mean reward of the last
    20 episodes);
 4. saves ``model.zip``, the episode reward curve ``rewards.csv`` / ``rewards.png`` (the PNG
@@ -131,6 +132,19 @@ class _LatestCheckpoint(CheckpointCallback):
                 if not path.name.endswith(f"_{newest}_steps{path.suffix}"):
                     path.unlink()
         return True
+
+
+class _StopOnAverageReward(BaseCallback):
+    """Stops training once the mean reward of the last ``window`` finished episodes reaches
+    ``threshold`` (MATLAB's ``StopTrainingCriteria = "AverageReward"``)."""
+
+    def __init__(self, threshold: float, window: int) -> None:
+        super().__init__()
+        self.threshold, self.window = threshold, window
+
+    def _on_step(self) -> bool:
+        rewards = [ep["r"] for ep in self.model.ep_info_buffer][-self.window :]
+        return not (len(rewards) == self.window and np.mean(rewards) >= self.threshold)
 
 
 class _RichProgress(BaseCallback):
@@ -267,6 +281,8 @@ def train(
                 save_replay_buffer=True,
             )
         ]
+        if recipe.stop_reward is not None:
+            callbacks.append(_StopOnAverageReward(recipe.stop_reward, recipe.stop_window))
         if progress:
             callbacks.append(_RichProgress(total, agent_id))
         model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=latest is None)
