@@ -56,12 +56,14 @@ def test_train_resumes_from_checkpoint_and_exports(tmp_path, monkeypatch):
     assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == [
         "model_300_steps.zip",
         "model_replay_buffer_300_steps.pkl",
+        "wall_time.json",
     ]
     second = train("wtk-td3", out=tmp_path, steps=600, checkpoint_every=100, progress=False,
                    eval_episodes=2)  # fmt: skip
     assert second.steps == 600
     net, meta, check = read_agent(second.agent_path)
     assert meta["resumed"] and meta["steps"] == 600 and meta["episodes"] == second.episodes
+    assert second.wall_time_s > first.wall_time_s  # both invocations counted
     np.testing.assert_allclose(mlp_act_batch(net, check["obs"]), check["act"], atol=1e-5)
     rows = (tmp_path / "rewards.csv").read_text().splitlines()
     assert rows[0] == "episode,steps,reward,length" and len(rows) == second.episodes + 1

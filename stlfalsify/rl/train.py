@@ -120,9 +120,18 @@ def build_model(recipe: Recipe, env: Any, seed: int) -> BaseAlgorithm:
     )
 
 
+_WALL_TIME = "wall_time.json"
+
+
 class _LatestCheckpoint(CheckpointCallback):
     """SB3's checkpoint callback that keeps only the newest checkpoint (a replay buffer of
-    1e6 transitions pickles to tens of MB)."""
+    1e6 transitions pickles to tens of MB) and records the training wall time up to it
+    (``wall_time.json``: earlier invocations' ``previous_s`` plus this one's since
+    ``start``), so a resumed run reports the time of all its invocations."""
+
+    def __init__(self, *args: Any, start: float, previous_s: float, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.start, self.previous_s = start, previous_s
 
     def _on_step(self) -> bool:
         if self.n_calls % self.save_freq == 0:
@@ -131,6 +140,9 @@ class _LatestCheckpoint(CheckpointCallback):
             for path in Path(self.save_path).glob("model_*_steps.*"):
                 if not path.name.endswith(f"_{newest}_steps{path.suffix}"):
                     path.unlink()
+            wall = self.previous_s + time.perf_counter() - self.start
+            record = {"steps": newest, "wall_time_s": wall}
+            (Path(self.save_path) / _WALL_TIME).write_text(json.dumps(record) + "\n")
         return True
 
 
@@ -270,6 +282,10 @@ def train(
         buffer = ckpt_dir / f"model_replay_buffer_{latest[1]}_steps.pkl"
         if isinstance(model, OffPolicyAlgorithm) and buffer.exists():
             model.load_replay_buffer(buffer)
+    wall_file = ckpt_dir / _WALL_TIME
+    previous_s = 0.0
+    if latest is not None and wall_file.exists():
+        previous_s = float(json.loads(wall_file.read_text())["wall_time_s"])
     start = time.perf_counter()
     remaining = total - model.num_timesteps
     if remaining > 0:
@@ -279,6 +295,8 @@ def train(
                 save_path=str(ckpt_dir),
                 name_prefix="model",
                 save_replay_buffer=True,
+                start=start,
+                previous_s=previous_s,
             )
         ]
         if recipe.stop_reward is not None:
@@ -286,10 +304,8 @@ def train(
         if progress:
             callbacks.append(_RichProgress(total, agent_id))
         model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=latest is None)
-    wall = time.perf_counter() - start
+    wall = previous_s + time.perf_counter() - start
     log = out / "training.json"
-    if latest is not None and log.exists():  # a resumed run adds the earlier invocations
-        wall += float(json.loads(log.read_text()).get("training_wall_time_s", 0.0))
     model.save(out / "model.zip")
     env.close()
     episodes = _write_reward_log(out / "train.monitor.csv", out)
