@@ -46,10 +46,11 @@ class Recipe:
     keyword arguments (besides ``policy`` and ``env``); ``policy``: ``policy_kwargs`` in a
     serialisable form (``activation`` ``"relu"``/``"tanh"``, ``net_arch``, optional
     ``weight_decay``); ``noise``: ``(kind, sigma)`` with ``kind`` ``"ou"`` or ``"normal"`` and
-    ``sigma`` in normalised action units, or ``None``; ``env_options``: keyword arguments of
-    the environment; ``stop_reward``: MATLAB's ``StopTrainingCriteria = "AverageReward"``:
-    training ends early once the mean reward of the last ``stop_window`` training episodes
-    (MATLAB's ``ScoreAveragingWindowLength``) reaches it (``None``: train all ``steps``);
+    ``sigma`` in normalised action units (one value, or one per action), or ``None``;
+    ``env_options``: keyword arguments of the environment; ``stop_reward``: MATLAB's
+    ``StopTrainingCriteria = "AverageReward"``: training ends early once the mean reward of
+    the last ``stop_window`` training episodes (MATLAB's ``ScoreAveragingWindowLength``)
+    reaches it (``None``: train all ``steps``);
     ``note``: what was carried over and what was chosen.
     """
 
@@ -58,7 +59,7 @@ class Recipe:
     steps: int
     hyper: dict[str, Any] = field(default_factory=dict)
     policy: dict[str, Any] = field(default_factory=dict)
-    noise: tuple[str, float] | None = None
+    noise: tuple[str, float | tuple[float, ...]] | None = None
     env_options: dict[str, Any] = field(default_factory=dict)
     stop_reward: float | None = None
     stop_window: int = 20

@@ -92,11 +92,10 @@ def _action_noise(recipe: Recipe, n_act: int, dt: float) -> Any:
     if recipe.noise is None:
         return None
     kind, sigma = recipe.noise
+    sigmas = np.asarray(sigma, dtype=np.float64) * np.ones(n_act)
     if kind == "ou":
-        return OrnsteinUhlenbeckActionNoise(
-            mean=np.zeros(n_act), sigma=sigma * np.ones(n_act), dt=dt
-        )
-    return NormalActionNoise(mean=np.zeros(n_act), sigma=sigma * np.ones(n_act))
+        return OrnsteinUhlenbeckActionNoise(mean=np.zeros(n_act), sigma=sigmas, dt=dt)
+    return NormalActionNoise(mean=np.zeros(n_act), sigma=sigmas)
 
 
 def _latest_checkpoint(folder: Path) -> tuple[Path, int] | None:

@@ -40,6 +40,17 @@ theta_error`` (``|ref - pose|``, card §2.4).
 The artifact's RQ1 and RQ2 always ran the nominal start (4, 12): its falsification wrapper
 re-plans into function-local variables that the model never reads (card §2.2, §2.3). This
 entry varies ``(xpos, ypos)`` and re-plans per sample, as the search space intends.
+
+DRL controllers (``apv-ddpg``, ``apv-td3``, registered when their weights ship,
+:mod:`stlfalsify.systems.agents`): the agent replaces the tracker and follows the same cached
+plan on the same plant (:func:`~stlfalsify.systems.apv_planner.arc_step`). Every 0.1 s it
+reads the card's observation (:func:`observe`: the signed errors to the first preview row,
+the previous action) and its action ``[v, delta]`` in [-6, 6] m/s x [-0.785, 0.785] rad
+passes the plant block's saturation (+-6.5 m/s, +-pi/4: inert inside that box). The loop
+never stops early (the RQ1 evaluation model's ``isTerminate = 0``; the RQ2 wrapper's stop on
+``isdone`` with zero-padded errors is not reproduced). The DRL environment
+(:mod:`stlfalsify.rl.envs.apv`) uses the same functions. The DRL entries have the inputs,
+outputs and specs of ``apv-t``.
 """
 
 from __future__ import annotations
@@ -54,7 +65,9 @@ from numpy.typing import NDArray
 from stlfalsify.errors import InputError
 from stlfalsify.signals import Constant, InputSignal, InputSpec
 from stlfalsify.systems import apv_planner as planner
+from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
+from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.controllers.qp import QP_OPTIMAL, solve_qp
 from stlfalsify.systems.registry import Benchmark, register, replace_params
 
@@ -348,6 +361,64 @@ def _simulate_batch(starts, plans_x, plans_u, n, h, wheelbase, u_max, p, w_out, 
     return out
 
 
+# -- DRL agent ------------------------------------------------------------------------------
+
+#: Length of the DRL observation (card §6.1).
+N_OBS = 5
+
+
+@njit(cache=True)
+def observe(pose: F64, ref: F64, u_prev: F64, obs: F64) -> None:
+    """The DRL observation (card §6.1) into ``obs`` (5,): the signed errors ``ref - pose``
+    (m, m, rad; ``ref`` the first preview row, the plan at ``min(t + dt, 10)``) and the
+    previous action ``u_prev`` = ``[v, delta]`` (m/s, rad)."""
+    for i in range(3):
+        obs[i] = ref[i] - pose[i]
+    obs[3], obs[4] = u_prev[0], u_prev[1]
+
+
+@njit(cache=True)
+def saturate(action: F64, u_max: F64) -> tuple[float, float]:
+    """The plant block's saturation of ``action`` = ``[v, delta]`` to ``|v| <= u_max[0]``,
+    ``|delta| <= u_max[1]``."""
+    v = min(max(action[0], -u_max[0]), u_max[0])
+    delta = min(max(action[1], -u_max[1]), u_max[1])
+    return v, delta
+
+
+@njit(cache=True)
+def _drl_loop(start, plan_x, n, h, wheelbase, u_max, net, out):
+    """One run into ``out`` ``(len(_ROWS), n)`` under the agent ``net`` acting every sample,
+    from the pose ``start`` (3,) along the plan ``plan_x`` (N + 1, 3)."""
+    n_plan = plan_x.shape[0] - 1
+    pose = start.copy()
+    act = np.zeros(2)
+    obs = np.empty(N_OBS)
+    work = np.empty(2 * net.dims.max())
+    for k in range(n):
+        ref = plan_x[min(k + 1, n_plan)]
+        observe(pose, ref, act, obs)
+        mlp_act(net, obs, work, act)
+        v, delta = saturate(act, u_max)
+        out[0, k], out[1, k], out[2, k] = pose[0], pose[1], pose[2]
+        out[3, k], out[4, k] = v, delta
+        out[5, k], out[6, k], out[7, k] = ref[0], ref[1], ref[2]
+        pose[0], pose[1], pose[2] = planner.arc_step(
+            pose[0], pose[1], pose[2], v, delta, h, wheelbase
+        )
+
+
+@njit(cache=True, parallel=True)
+def _simulate_batch_drl(starts, plans_x, n, h, wheelbase, u_max, net):
+    """Kernel outputs ``(len(_ROWS), B, n)`` of ``B`` runs under the agent ``net`` (an
+    :class:`~stlfalsify.systems.controllers.mlp.MLP`)."""
+    batch = starts.shape[0]
+    out = np.empty((len(_ROWS), batch, n))
+    for b in prange(batch):
+        _drl_loop(starts[b], plans_x[b], n, h, wheelbase, u_max, net, out[:, b])
+    return out
+
+
 OUTPUTS = (*_ROWS, "x_error", "y_error", "theta_error")
 
 
@@ -385,7 +456,19 @@ class ParkingValet(GridSystem):
                 for s, pu in zip(starts, plans_u, strict=True)
             ]
         )
-        out = _simulate_batch(
+        rows = dict(zip(_ROWS, self._kernel(starts, plans_x, plans_u), strict=True))
+        return {
+            **rows,
+            "x_error": np.abs(rows["x_ref"] - rows["x"]),
+            "y_error": np.abs(rows["y_ref"] - rows["y"]),
+            "theta_error": np.abs(rows["theta_ref"] - rows["theta"]),
+        }
+
+    def _kernel(self, starts: F64, plans_x: F64, plans_u: F64) -> F64:
+        """Kernel rows ``(len(_ROWS), B, n)`` of the runs from ``starts`` ``(B, 3)`` along
+        the plans ``plans_x`` ``(B, N + 1, 3)``, ``plans_u`` ``(B, N, 2)``."""
+        p = self.params
+        return _simulate_batch(
             starts,
             plans_x,
             plans_u,
@@ -397,24 +480,35 @@ class ParkingValet(GridSystem):
             np.array(p.output_weights),
             np.array(p.rate_weights),
         )
-        rows = dict(zip(_ROWS, out, strict=True))
-        return {
-            **rows,
-            "x_error": np.abs(rows["x_ref"] - rows["x"]),
-            "y_error": np.abs(rows["y_ref"] - rows["y"]),
-            "theta_error": np.abs(rows["theta_ref"] - rows["theta"]),
-        }
+
+
+class ParkingValetDRL(ParkingValet):
+    """The APV loop under a trained agent (``apv-ddpg``, ``apv-td3``): the agent's action is
+    ``[v, delta]`` every ``dt`` on the card's observation (:func:`observe`), saturated by the
+    plant block; the outputs are those of :class:`ParkingValet` (``v``, ``delta`` the
+    saturated action)."""
+
+    def __init__(self, params: APVParams, agent_id: str) -> None:
+        super().__init__(params)
+        self.name = agent_id
+        self.agent, self.agent_info = load_agent(agent_id)
+        if self.agent.n_obs != N_OBS or self.agent.n_act != 2:
+            raise ValueError(f"{agent_id}: the agent must map {N_OBS} observations to [v, delta]")
+
+    def _kernel(self, starts: F64, plans_x: F64, plans_u: F64) -> F64:
+        p = self.params
+        return _simulate_batch_drl(
+            starts, plans_x, self.times.size, p.dt, p.wheelbase, p.u_max(), self.agent
+        )
 
 
 # -- registration ---------------------------------------------------------------------------
 
 
-def make_apv_t(**overrides: Any) -> Benchmark:
-    """The ``apv-t`` entry; ``overrides`` replace fields of :class:`APVParams`."""
-    p = replace_params(APVParams(), overrides, benchmark="apv-t")
-    system = ParkingValet(p)
+def _benchmark(id: str, system: ParkingValet, description: str) -> Benchmark:
+    """An APV entry: the RQ2 inputs and the specs shared by every controller."""
     return Benchmark(
-        id="apv-t",
+        id=id,
         system=system,
         inputs=InputSpec.uniform(system.inputs, Constant()),
         spec_texts={
@@ -425,15 +519,50 @@ def make_apv_t(**overrides: Any) -> Benchmark:
             "S4": "phi3 := x_error[t] <= 0.5; alw_[0,12] (not phi3 => ev_[0,1] phi3)",
             "S5": "ev_[0,12] (abs(v[t]) >= 0.1)",
         },
-        description=(
-            "Automatic parking valet (MathWorks example): an offline 100-step NLMPC plan "
-            "(SCP, collision-free in the garage) tracked by a 10-step LTV-MPC (real-time "
-            "iteration) on a kinematic bicycle; inputs: the constant start xpos in [3, 5] m, "
-            "ypos in [11, 13] m (re-planned per start). S1: x_error <= 1 on [0, 12]; S1-rq2 is "
-            "the Breach string (x and y errors < 1), the spec behind the paper's RQ2 table."
-        ),
-        params=p,
+        description=description + _INPUT_TEXT,
+        params=system.params,
     )
 
 
+_INPUT_TEXT = (
+    "inputs: the constant start xpos in [3, 5] m, ypos in [11, 13] m (re-planned per start). "
+    "S1: x_error <= 1 on [0, 12]; S1-rq2 is the Breach string (x and y errors < 1), the spec "
+    "behind the paper's RQ2 table."
+)
+
+
+def make_apv_t(**overrides: Any) -> Benchmark:
+    """The ``apv-t`` entry; ``overrides`` replace fields of :class:`APVParams`."""
+    p = replace_params(APVParams(), overrides, benchmark="apv-t")
+    return _benchmark(
+        "apv-t",
+        ParkingValet(p),
+        "Automatic parking valet (MathWorks example): an offline 100-step NLMPC plan "
+        "(SCP, collision-free in the garage) tracked by a 10-step LTV-MPC (real-time "
+        "iteration) on a kinematic bicycle; ",
+    )
+
+
+def _drl_factory(agent_id: str) -> Any:
+    """The factory of the entry ``agent_id`` (the plant of :class:`APVParams`, overridable)."""
+
+    def make_apv_drl(**overrides: Any) -> Benchmark:
+        p = replace_params(APVParams(), overrides, benchmark=agent_id)
+        algo = agent_id.split("-")[1].upper()
+        return _benchmark(
+            agent_id,
+            ParkingValetDRL(p, agent_id),
+            "Automatic parking valet (MathWorks example): an offline 100-step NLMPC plan "
+            f"(SCP, collision-free in the garage) tracked by the {algo} agent (speed in "
+            "[-6, 6] m/s and steering in [-0.785, 0.785] rad every 0.1 s from the signed pose "
+            "errors and the previous action) on a kinematic bicycle; ",
+        )
+
+    make_apv_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace APVParams fields."
+    return make_apv_drl
+
+
 register("apv-t", make_apv_t)
+for _agent in ("apv-ddpg", "apv-td3"):
+    if _agent in available_agents():
+        register(_agent, _drl_factory(_agent))

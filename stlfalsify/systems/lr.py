@@ -33,6 +33,16 @@ without the height rows, and if that fails too the shifted solution is applied.
 Outputs on the grid ``0:Ts:T``: the state, the thrusts (held over the sample), the
 reference ``plan[min(k, N)]`` (index ``floor(t/Ts) + 1`` in MATLAB) and the absolute errors;
 ``v = sqrt(dx^2 + dy^2)`` (m/s), the speed, for S5 (the artifact never defines it).
+
+DRL controller (``lr-ddpg``, registered when its weights ship, :mod:`stlfalsify.systems.agents`):
+the agent replaces the lander and tracks the same cached plan on the same plant
+(:func:`~stlfalsify.systems.lr_planner.rk4_interval`). Every ``agent_ts`` (0.2 s, the trained
+sample time; with the RQ1 script's ``Ts = 0.1`` it still acts every 0.2 s while the reference
+index advances every 0.1 s, card §3) it reads the card's observation (:func:`observe`: the
+planned point, the signed errors, the velocities, the previous action, the planned
+velocities) and its action, the thrusts in [0, 8] N, drives the plant directly (no saturation
+block). The DRL environment (:mod:`stlfalsify.rl.envs.lr`) uses the same functions. The DRL
+entry has the inputs, outputs and specs of ``lr-t``.
 """
 
 from __future__ import annotations
@@ -47,7 +57,9 @@ from numpy.typing import NDArray
 
 from stlfalsify.errors import InputError
 from stlfalsify.signals import Constant, InputSignal, InputSpec
+from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
+from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.controllers.qp import QP_OPTIMAL, factor_hessian, solve_qp_factored
 from stlfalsify.systems.lr_planner import (
     N_U,
@@ -91,13 +103,14 @@ class LRParams:
     substeps: int = 4  # RK4 steps per sample, plant and prediction model
     xpos0_min: float = -5.0  # m, input range (Breach)
     xpos0_max: float = 5.0  # m
+    agent_ts: float = 0.2  # s, DRL agent sample time (a multiple of Ts; DRL entries only)
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, float) and not np.isfinite(value):
                 raise ValueError(f"lr-t: {f.name} must be finite, got {value}")
-        for name in ("mass", "L1", "L2", "g", "Ts", "T", "plan_tol"):
+        for name in ("mass", "L1", "L2", "g", "Ts", "T", "plan_tol", "agent_ts"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"lr-t: {name} must be positive, got {getattr(self, name)}")
         if self.inertia is not None and not self.inertia > 0:
@@ -127,6 +140,14 @@ class LRParams:
     def initial_state(self, xpos0: float) -> F64:
         """``[xpos0, y0, 0, 0, 0, 0]``."""
         return np.array([xpos0, self.y0, 0.0, 0.0, 0.0, 0.0])
+
+    def agent_every(self) -> int:
+        """Grid samples per DRL agent sample (``agent_ts / Ts``); ``ValueError`` unless
+        ``agent_ts`` is a multiple of ``Ts``."""
+        ratio = self.agent_ts / self.Ts
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ValueError(f"lr: agent_ts must be a multiple of Ts, got {self.agent_ts}")
+        return round(ratio)
 
 
 # -- planner cache ----------------------------------------------------------------------------
@@ -295,6 +316,60 @@ def _simulate_batch(x0, plan_x, plan_u, model, ts, substeps, p, weights, bounds,
     return out
 
 
+# -- DRL agent ---------------------------------------------------------------------------------
+
+#: Length of the DRL observation (card §6).
+N_OBS = 14
+
+
+@njit(cache=True)
+def observe(x: F64, ref: F64, u_prev: F64, obs: F64) -> None:
+    """The DRL observation (card §6) into ``obs`` (14,): the planned point ``ref[0:3]``
+    (``x_ref, y_ref, theta_ref``), the signed errors ``x - x_ref, y - y_ref, theta -
+    theta_ref``, the velocities ``x[3:6]``, the previous action ``u_prev`` (N) and the planned
+    velocities ``ref[3:6]``; ``x`` and ``ref`` are states ``[x, y, theta, dx, dy, dtheta]``."""
+    for i in range(3):
+        obs[i] = ref[i]
+        obs[3 + i] = x[i] - ref[i]
+        obs[6 + i] = x[3 + i]
+        obs[11 + i] = ref[3 + i]
+    obs[9], obs[10] = u_prev[0], u_prev[1]
+
+
+@njit(cache=True)
+def _drl_loop(x0, plan_x, model, ts, substeps, net, every, out):
+    """One run under the agent ``net`` acting every ``every`` samples: writes ``out``
+    ``(8, n)``, the state and the thrusts at each sample (as :func:`_closed_loop`)."""
+    n = out.shape[1]
+    last = plan_x.shape[0] - 1
+    x = x0.copy()
+    u = np.zeros(N_U)
+    obs = np.empty(N_OBS)
+    work = np.empty(2 * net.dims.max())
+    act = np.empty(N_U)
+    for k in range(n):
+        if k % every == 0:
+            observe(x, plan_x[min(k, last)], u, obs)
+            mlp_act(net, obs, work, act)
+            u[0], u[1] = act[0], act[1]
+        for i in range(N_X):
+            out[i, k] = x[i]
+        out[6, k], out[7, k] = u[0], u[1]
+        if k < n - 1:
+            x = rk4_interval(x, u[0], u[1], model, ts, substeps)
+
+
+@njit(cache=True, parallel=True)
+def _simulate_batch_drl(x0, plan_x, model, ts, substeps, net, every, n):
+    """Kernel rows ``(8, B, n)`` for ``B`` runs from ``x0`` ``(B, 6)`` tracking their plans
+    ``plan_x`` ``(B, N + 1, 6)`` under the agent ``net`` (an :class:`MLP`)."""
+    batch = x0.shape[0]
+    out = np.empty((len(_KERNEL_ROWS), batch, n))
+    for i in prange(batch):
+        _drl_loop(x0[i], plan_x[i], model, ts, substeps, net, every, out[:, i])
+    return out
+
+
 # -- system ------------------------------------------------------------------------------------
 
 OUTPUTS = (
@@ -344,20 +419,7 @@ class RocketLanding(GridSystem):
         ok = np.array([pl[2] == PLAN_CONVERGED for pl in plans])
         x0 = np.stack([p.initial_state(x) for x in xpos0])
         n = self.times.size
-        out = _simulate_batch(
-            x0,
-            plan_x,
-            plan_u,
-            self._model,
-            p.Ts,
-            p.substeps,
-            p.lander_horizon,
-            self._weights,
-            self._bounds,
-            p.lander_iterations,
-            n,
-        )
-        rows = dict(zip(_KERNEL_ROWS, out, strict=True))
+        rows = dict(zip(_KERNEL_ROWS, self._kernel(x0, plan_x, plan_u, n), strict=True))
         index = np.minimum(np.arange(n), p.planner_intervals)
         ref = plan_x[:, index, :]  # (B, n, 6)
         result = {
@@ -375,16 +437,52 @@ class RocketLanding(GridSystem):
         result["plan_ok"] = np.repeat(ok.astype(np.float64)[:, None], n, axis=1)
         return result
 
+    def _kernel(self, x0: F64, plan_x: F64, plan_u: F64, n: int) -> F64:
+        """Kernel rows ``(8, B, n)`` (state, thrusts) of the runs from ``x0`` ``(B, 6)``
+        tracking the plans ``plan_x`` ``(B, N + 1, 6)``, ``plan_u`` ``(B, N, 2)``."""
+        p = self.params
+        return _simulate_batch(
+            x0,
+            plan_x,
+            plan_u,
+            self._model,
+            p.Ts,
+            p.substeps,
+            p.lander_horizon,
+            self._weights,
+            self._bounds,
+            p.lander_iterations,
+            n,
+        )
+
+
+class RocketLandingDRL(RocketLanding):
+    """The LR loop under a trained agent (``lr-ddpg``): the agent's action is the thrusts
+    ``u1``, ``u2`` (N), every ``agent_ts``, on the card's observation (:func:`observe`); the
+    outputs are those of :class:`RocketLanding` (``u1``, ``u2`` the agent's thrusts)."""
+
+    def __init__(self, params: LRParams, agent_id: str) -> None:
+        super().__init__(params)
+        self.name = agent_id
+        self._every = params.agent_every()
+        self.agent, self.agent_info = load_agent(agent_id)
+        if self.agent.n_obs != N_OBS or self.agent.n_act != N_U:
+            raise ValueError(f"{agent_id}: the agent must map {N_OBS} observations to 2 thrusts")
+
+    def _kernel(self, x0: F64, plan_x: F64, plan_u: F64, n: int) -> F64:
+        p = self.params
+        return _simulate_batch_drl(
+            x0, plan_x, self._model, p.Ts, p.substeps, self.agent, self._every, n
+        )
+
 
 # -- registration ------------------------------------------------------------------------------
 
 
-def make_lr_t(**overrides: Any) -> Benchmark:
-    """The ``lr-t`` entry; ``overrides`` replace fields of :class:`LRParams`."""
-    p = replace_params(LRParams(), overrides, benchmark="lr-t")
-    system = RocketLanding(p)
+def _benchmark(id: str, system: RocketLanding, description: str) -> Benchmark:
+    """An LR entry: the RQ2 input and the specs shared by every controller."""
     return Benchmark(
-        id="lr-t",
+        id=id,
         system=system,
         inputs=InputSpec.uniform(system.inputs, Constant()),
         spec_texts={
@@ -393,15 +491,50 @@ def make_lr_t(**overrides: Any) -> Benchmark:
             "S2": "alw_[14.8,15] (x_error[t] == 0 and y_error[t] == 0)",
             "S5": "ev_[0,15] (abs(v[t]) >= 0.1)",
         },
-        description=(
-            "Land a rocket (MathWorks example): a planar 3-DOF rocket with two thrusters "
-            "(0..8 N) lands at x = 0, y = 10 under a fuel-optimal planner (50 samples) and an "
-            "LTV-QP tracking MPC (horizon 10); input: the constant xpos0 in [-5, 5] m (initial "
-            "state [xpos0, 60, 0, 0, 0, 0]). S1: x and y errors <= 0.5 on [14.8, 15]; S1-rq2 "
-            "is the Breach string (< 1), the spec of the paper's RQ2 table."
-        ),
-        params=p,
+        description=description + _INPUT_TEXT,
+        params=system.params,
     )
 
 
+_INPUT_TEXT = (
+    "input: the constant xpos0 in [-5, 5] m (initial state [xpos0, 60, 0, 0, 0, 0]). S1: x and y "
+    "errors <= 0.5 on [14.8, 15]; S1-rq2 is the Breach string (< 1), the spec of the paper's "
+    "RQ2 table."
+)
+
+
+def make_lr_t(**overrides: Any) -> Benchmark:
+    """The ``lr-t`` entry; ``overrides`` replace fields of :class:`LRParams`."""
+    p = replace_params(LRParams(), overrides, benchmark="lr-t")
+    return _benchmark(
+        "lr-t",
+        RocketLanding(p),
+        "Land a rocket (MathWorks example): a planar 3-DOF rocket with two thrusters "
+        "(0..8 N) lands at x = 0, y = 10 under a fuel-optimal planner (50 samples) and an "
+        "LTV-QP tracking MPC (horizon 10); ",
+    )
+
+
+def _drl_factory(agent_id: str) -> Any:
+    """The factory of the entry ``agent_id`` (the plant of :class:`LRParams`, overridable)."""
+
+    def make_lr_drl(**overrides: Any) -> Benchmark:
+        p = replace_params(LRParams(), overrides, benchmark=agent_id)
+        algo = agent_id.split("-")[1].upper()
+        return _benchmark(
+            agent_id,
+            RocketLandingDRL(p, agent_id),
+            "Land a rocket (MathWorks example): a planar 3-DOF rocket with two thrusters "
+            f"tracking the fuel-optimal plan (50 samples) under the {algo} agent (thrusts in "
+            "[0, 8] N every 0.2 s from the planned point, the errors, the velocities, the "
+            "previous thrusts and the planned velocities); ",
+        )
+
+    make_lr_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace LRParams fields."
+    return make_lr_drl
+
+
 register("lr-t", make_lr_t)
+for _agent in ("lr-ddpg",):
+    if _agent in available_agents():
+        register(_agent, _drl_factory(_agent))
