@@ -1,4 +1,5 @@
-"""``afc-t``: Toyota's abstract fuel control (AFC) under its traditional PI + feed-forward loop.
+"""``afc-t``: Toyota's abstract fuel control (AFC) under its traditional PI + feed-forward loop,
+and the same plant under the paper's DRL agents.
 
 Plant (Jin et al., HSCC 2014, polynomial variant). Inputs: pedal angle ``Pedal_Angle`` (deg)
 and engine speed ``Engine_Speed`` (rpm). States: throttle lag ``theta_f`` (deg), manifold
@@ -54,6 +55,17 @@ Numerics and modelling choices (the reference card leaves these open):
 * Tolerance gains (all 1 by default) are parameters: fuel injector, MAF sensor, AF sensor,
   pumping (plant only: the estimator keeps the nominal polynomial), kappa, tau_ww.
 
+DRL loops (``afc-ddpg``, ``afc-ppo``, ``afc-a2c``, registered when their weights ship; card
+§6). The agent acts every ``agent_ts`` (0.1 s) from t = 0 on ``[omega, theta, MAF, af_meas,
+AFref, AF, mu^-]`` (:func:`observe`; DDPG reads the first six), ``mu^-`` being mu one
+controller tick earlier (the model's Memory block); its action, saturated to ``[0.13, 1.66]``
+g/s, is the fuel entering the wall wetting (no injector tolerance) until the next sample,
+while the traditional controller keeps running in the background (its ``AFref`` and
+``mode`` are the outputs). The plant, the controller tick and the observation are the
+compiled functions :func:`initial_state`, :func:`plant_tick`, :func:`controller_tick`,
+:func:`advance`, :func:`set_fuel`, :func:`observe`, shared by both closed loops and the
+gymnasium environment :mod:`stlfalsify.rl.envs.afc`.
+
 Requirements. ``mu = |AF - AFref| / AFref``. ``S1``-``S4`` are the paper's Table 2 on
 [0, 30] (the horizon): ``S2`` (``mu == 0``) is a metric, ``S3``'s inner window is truncated at
 the horizon (the monitor's default); ``S5`` is undefined for AFC. ``S1-rq2`` is the artifact's
@@ -71,7 +83,9 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
+from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
+from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.registry import Benchmark, register, replace_params
 
 
@@ -116,6 +130,7 @@ class AFCParams:
     dt: float = 0.1  # s, grid and output sample period
     controller_ts: float = 0.01  # s, controller period
     substeps: int = 5  # plant steps per controller period (h = 2 ms)
+    agent_ts: float = 0.1  # s, DRL agent sample time (a multiple of controller_ts)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -145,10 +160,21 @@ class AFCParams:
         ticks = self.dt / self.controller_ts
         if ticks < 1 or abs(ticks - round(ticks)) > 1e-9 * ticks:
             raise ValueError("afc-t: dt must be a multiple of controller_ts")
+        every = self.agent_ts / self.controller_ts
+        if every < 1 or abs(every - round(every)) > 1e-9 * every:
+            raise ValueError(
+                f"afc-t: agent_ts must be a multiple of controller_ts, got {self.agent_ts}"
+            )
 
     @property
     def ticks_per_sample(self) -> int:
+        """Controller ticks per grid step."""
         return round(self.dt / self.controller_ts)
+
+    @property
+    def ticks_per_agent_sample(self) -> int:
+        """Controller ticks per DRL agent sample."""
+        return round(self.agent_ts / self.controller_ts)
 
 
 # -- lookup tables (rows: N in rpm, columns: air charge c in g) --------------------------
@@ -241,6 +267,16 @@ OUTPUTS = ("AF", "mu", "AFref", "AF_cyl", "pm", "theta", "maf", "mc", "fuel", "m
 
 def _array(p: AFCParams, names: tuple[str, ...]) -> NDArray[np.float64]:
     return np.array([float(getattr(p, n)) for n in names], dtype=np.float64)
+
+
+def plant_array(p: AFCParams) -> NDArray[np.float64]:
+    """The plant parameters as the compiled functions take them."""
+    return _array(p, _PLANT_FIELDS)
+
+
+def controller_array(p: AFCParams) -> NDArray[np.float64]:
+    """The controller parameters (and its period) as the compiled functions take them."""
+    return _array(p, _CTRL_FIELDS)
 
 
 # -- plant functions --------------------------------------------------------------------
@@ -364,7 +400,220 @@ def _history_mean(hl, hr, a, b, before):
     return total / (b - a)
 
 
-# -- closed loop ------------------------------------------------------------------------
+# -- plant and controller, shared by the closed loops and the DRL environment ------------
+
+#: Plant state (float64 vector): throttle lag ``theta_f`` and clipped throttle ``theta``
+#: (deg), manifold pressure ``p_m`` and its value one step earlier (bar, BDF2), puddle mass
+#: ``m_p`` (g), exhaust filter ``x1``, sensor ``x2`` (= AF), the delay's read position at the
+#: last step (in plant steps), the number of plant steps taken, the cylinder air flow
+#: ``mdot_c`` (g/s), the wall-wetting fraction ``x`` and time constant ``tau_ww`` (s) at the
+#: current state, and ``mu`` one controller tick ago (the model's Memory block, 0 at t = 0).
+S_THF, S_THETA, S_PM, S_PMPREV, S_MP, S_X1, S_X2, S_BACK, S_STEP, S_MC, S_KAP, S_TAU, S_MUPREV = (
+    range(13)
+)
+N_STATE = 13
+#: Controller state: estimator pressure ``phat`` (bar), PI integral, the latched normal /
+#: power / failure flags (0 or 1), ``controller_mode``, ``AFref`` and ``F_cmd`` (g/s).
+Z_PHAT, Z_INT, Z_NORMAL, Z_POWER, Z_FAIL, Z_MODE, Z_AFREF, Z_FCMD = range(8)
+N_CTRL = 8
+#: Length of the DRL observation ``[omega, theta, MAF, af_meas, AFref, AF, mu^-]``; the
+#: 6-observation agents (DDPG) read the first six.
+N_OBS = 7
+
+
+@njit(cache=True, error_model="numpy")
+def _speed(es):
+    """``(N, omega)``: the saturated engine speed (rpm) and rad/s for the input ``es``."""
+    nn = min(max(es, 900.0), 1100.0)
+    return nn, nn * np.pi / 30.0
+
+
+@njit(cache=True, error_model="numpy")
+def _wall_wetting(state, nn, omega, plant):
+    """Set ``mdot_c``, ``x`` and ``tau_ww`` at the state's ``p_m``; return the air charge c."""
+    mc = plant[_FPUMP] * pumping_poly(omega, state[S_PM])
+    c = np.pi * mc / omega
+    state[S_MC] = mc
+    state[S_KAP] = plant[_FKAP] * lookup2(_WW_N, _WW_C, _KAPPA, nn, c)
+    state[S_TAU] = plant[_FTAU] * lookup2(_WW_N, _WW_C, _TAU_WW, nn, c)
+    return c
+
+
+@njit(cache=True, error_model="numpy")
+def initial_state(state, z, es, plant, ctrl, h):
+    """Write the card's initial plant ``state`` and controller state ``z`` (t = 0, engine
+    speed input ``es`` in rpm, plant step ``h`` in s). The history's first value follows
+    from the first fuel, :func:`set_fuel`."""
+    state[S_THF] = 0.0
+    state[S_THETA] = 0.0
+    state[S_PM] = plant[_PM0]
+    state[S_PMPREV] = plant[_PM0]
+    state[S_MP] = plant[_MP0]
+    state[S_X1] = plant[_AF0]
+    state[S_X2] = plant[_AF0]
+    state[S_STEP] = 0.0
+    state[S_MUPREV] = 0.0
+    nn, omega = _speed(es)
+    c = _wall_wetting(state, nn, omega, plant)
+    state[S_BACK] = -min(max(lookup2(_D_N, _D_C, _DELAY, nn, c), 0.0), plant[_DMAX]) / h
+    z[Z_PHAT] = plant[_PM0]
+    z[Z_INT] = 0.0
+    z[Z_NORMAL] = z[Z_POWER] = z[Z_FAIL] = 0.0
+    z[Z_MODE] = 1.0
+    z[Z_AFREF] = ctrl[_AFR]
+    z[Z_FCMD] = ctrl[_F0]
+
+
+@njit(cache=True, error_model="numpy")
+def set_fuel(state, hist, fuel):
+    """A new plant fuel ``fuel`` (g/s) from now on: the cylinder A/F just after the current
+    step (``hist``, the history's right values) jumps with it."""
+    step = int(state[S_STEP])
+    hist[step] = state[S_MC] / (state[S_KAP] * fuel + state[S_MP] / state[S_TAU])
+
+
+@njit(cache=True, error_model="numpy")
+def plant_tick(state, hist, hleft, pa, es, fuel, substeps, h, plant):
+    """Advance the plant over one controller period: ``substeps`` steps of ``h`` s with the
+    pedal ``pa`` (deg), engine speed ``es`` (rpm) and plant fuel ``fuel`` (g/s) held.
+
+    Appends the cylinder A/F to the history (``hist``/``hleft``, right/left values per step;
+    see :func:`_history_mean`)."""
+    nn, omega = _speed(es)
+    e_thr = np.exp(-h / plant[_TAUT])
+    a1 = 0.5 * h * plant[_KX1]
+    a2 = 0.5 * h * plant[_KX2]
+    th_f, pm, pm_prev, mp = state[S_THF], state[S_PM], state[S_PMPREV], state[S_MP]
+    x1, x2, back_old = state[S_X1], state[S_X2], state[S_BACK]
+    step = int(state[S_STEP])
+    theta = state[S_THETA]
+    for _ in range(substeps):
+        step += 1
+        t = step * h
+        th_f = pa + (th_f - pa) * e_thr
+        theta = min(max(th_f, 0.0), 90.0)
+        if step == 1:
+            pm_new = implicit_pressure(pm, theta, omega, h, plant)
+        else:
+            pm_new = implicit_pressure(
+                (4.0 * pm - pm_prev) / 3.0, theta, omega, 2.0 * h / 3.0, plant
+            )
+        pm_prev, pm = pm, pm_new
+        state[S_PM] = pm
+        c = _wall_wetting(state, nn, omega, plant)
+        x, tau = state[S_KAP], state[S_TAU]
+        m_inf = (1.0 - x) * fuel * tau
+        mp = m_inf + (mp - m_inf) * np.exp(-h / tau)
+        mf = x * fuel + mp / tau
+        hist[step] = state[S_MC] / mf
+        hleft[step] = hist[step]
+        d = min(max(lookup2(_D_N, _D_C, _DELAY, nn, c), 0.0), plant[_DMAX])
+        back = (t - d) / h
+        # trapezoidal rule with the exact step mean of the delayed signal
+        avg = _history_mean(hleft, hist, back_old, back, plant[_AF0])
+        back_old = back
+        x1_new = ((1.0 - a1) * x1 + 2.0 * a1 * avg) / (1.0 + a1)
+        x2 = ((1.0 - a2) * x2 + a2 * (x1 + x1_new)) / (1.0 + a2)
+        x1 = x1_new
+    state[S_THF], state[S_THETA], state[S_PMPREV], state[S_MP] = th_f, theta, pm_prev, mp
+    state[S_X1], state[S_X2], state[S_BACK], state[S_STEP] = x1, x2, back_old, step
+
+
+@njit(cache=True, error_model="numpy")
+def measured_af(x2, t, plant):
+    """``af_meas`` at time ``t`` (s): ``AF_sensor_tol AF``, -1 once the sensor has failed."""
+    return -1.0 if t >= plant[_TFAULT] - 1e-9 else plant[_FAF] * x2
+
+
+@njit(cache=True, error_model="numpy")
+def controller_tick(z, state, es, t_tick, plant, ctrl):
+    """The 10 ms ``AF_Controller`` at the tick ``t_tick`` (s): mode logic, then the air-charge
+    estimator, the PI and the fuel command ``z[Z_FCMD]`` (g/s, before the injector)."""
+    _, omega = _speed(es)
+    ts = ctrl[_TS]
+    theta = state[S_THETA]
+    maf, _ = throttle_flow(theta, state[S_PM], plant[_PA])
+    maf_meas = plant[_FMAF] * maf
+    af_meas = measured_af(state[S_X2], t_tick, plant)
+    if t_tick >= ctrl[_TNORM] - 1e-9:
+        z[Z_NORMAL] = 1.0
+    power = theta >= (ctrl[_POFF] if z[Z_POWER] > 0.0 else ctrl[_PON])
+    z[Z_POWER] = 1.0 if power else 0.0
+    if af_meas <= -1.0:
+        z[Z_FAIL] = 1.0
+    normal = z[Z_NORMAL] > 0.0
+    closed = not (z[Z_FAIL] > 0.0 or (not normal) or power)
+    z[Z_MODE] = 0.0 if closed else 1.0
+    af_ref = ctrl[_AFRP] if (normal and power) else ctrl[_AFR]
+    z[Z_AFREF] = af_ref
+    mhat = pumping_poly(omega, z[Z_PHAT])
+    z[Z_PHAT] = z[Z_PHAT] + ts * plant[_RTV] * (maf_meas - mhat)
+    mult = 1.0
+    if closed:
+        e = af_meas - af_ref
+        z[Z_INT] += ctrl[_KI] * ts * e
+        mult = max(1.0 + ctrl[_KP] * e + z[Z_INT], 0.0)
+    z[Z_FCMD] = min(max(mhat / af_ref * mult, ctrl[_FMIN]), ctrl[_FMAX])
+
+
+@njit(cache=True, error_model="numpy")
+def advance(
+    state, z, hist, hleft, pa, es, fuel, traditional, n_ticks, tick0, substeps, plant, ctrl
+):
+    """Run ``n_ticks`` controller periods from the tick ``tick0`` (t = ``tick0`` ticks) with
+    the inputs ``pa`` (deg) and ``es`` (rpm) held.
+
+    Each period: ``mu`` is remembered (``state[S_MUPREV]``, the Memory block), the plant
+    advances, then the controller ticks. ``traditional``: the plant gets
+    ``fuel_inj_tol F_cmd``, updated at every tick; else it gets ``fuel`` (g/s, the agent's
+    held action) and the controller runs in the background (card §5). The closed loops and
+    the DRL environment (:mod:`stlfalsify.rl.envs.afc`) share it.
+    """
+    ts = ctrl[_TS]
+    h = ts / substeps
+    for i in range(n_ticks):
+        state[S_MUPREV] = abs(state[S_X2] - z[Z_AFREF]) / z[Z_AFREF]
+        f = plant[_FINJ] * z[Z_FCMD] if traditional else fuel
+        plant_tick(state, hist, hleft, pa, es, f, substeps, h, plant)
+        controller_tick(z, state, es, (tick0 + i + 1) * ts, plant, ctrl)
+        if traditional:
+            set_fuel(state, hist, plant[_FINJ] * z[Z_FCMD])
+
+
+@njit(cache=True, error_model="numpy")
+def observe(state, z, es, t, plant, obs):
+    """The DRL observation at time ``t`` (s) into ``obs`` (:data:`N_OBS`,): engine speed
+    omega (rad/s), throttle theta (deg), measured MAF (g/s), ``af_meas``, ``AFref``, AF and
+    ``mu^-`` (mu one tick ago)."""
+    _, omega = _speed(es)
+    maf, _ = throttle_flow(state[S_THETA], state[S_PM], plant[_PA])
+    obs[0] = omega
+    obs[1] = state[S_THETA]
+    obs[2] = plant[_FMAF] * maf
+    obs[3] = measured_af(state[S_X2], t, plant)
+    obs[4] = z[Z_AFREF]
+    obs[5] = state[S_X2]
+    obs[6] = state[S_MUPREV]
+
+
+@njit(cache=True, error_model="numpy")
+def _write_outputs(out, b, k, state, z, hist, fuel, plant):
+    """The grid sample ``k`` of simulation ``b`` (:data:`OUTPUTS`); ``fuel``: plant fuel."""
+    x2, af_ref = state[S_X2], z[Z_AFREF]
+    maf, _ = throttle_flow(state[S_THETA], state[S_PM], plant[_PA])
+    out[0, b, k] = x2
+    out[1, b, k] = abs(x2 - af_ref) / af_ref
+    out[2, b, k] = af_ref
+    out[3, b, k] = hist[int(state[S_STEP])]
+    out[4, b, k] = state[S_PM]
+    out[5, b, k] = state[S_THETA]
+    out[6, b, k] = maf
+    out[7, b, k] = state[S_MC]
+    out[8, b, k] = fuel
+    out[9, b, k] = z[Z_MODE]
+
+
+# -- closed loops -----------------------------------------------------------------------
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -372,105 +621,86 @@ def _simulate_batch(pa_in, es_in, plant, ctrl, ticks, substeps):
     """Outputs ``(len(OUTPUTS), B, n)`` for pedal ``pa_in`` and speed ``es_in`` ``(B, n)``."""
     batch, n = pa_in.shape
     out = np.empty((len(OUTPUTS), batch, n))
+    h = ctrl[_TS] / substeps
+    n_hist = (n - 1) * ticks * substeps + 1
+    for b in prange(batch):
+        hist = np.empty(n_hist)  # right values (after a tick's fuel change)
+        hleft = np.empty(n_hist)  # left values (index 0 is never read)
+        state = np.empty(N_STATE)
+        z = np.empty(N_CTRL)
+        initial_state(state, z, es_in[b, 0], plant, ctrl, h)
+        set_fuel(state, hist, plant[_FINJ] * z[Z_FCMD])
+        for k in range(n):
+            _write_outputs(out, b, k, state, z, hist, plant[_FINJ] * z[Z_FCMD], plant)
+            if k == n - 1:
+                break
+            advance(
+                state,
+                z,
+                hist,
+                hleft,
+                pa_in[b, k],
+                es_in[b, k],
+                0.0,
+                True,
+                ticks,
+                k * ticks,
+                substeps,
+                plant,
+                ctrl,
+            )
+    return out
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _simulate_batch_drl(pa_in, es_in, plant, ctrl, net, ticks, every, substeps):
+    """Outputs ``(len(OUTPUTS), B, n)`` under the agent ``net`` (an :class:`MLP` on the
+    first ``net.dims[0]`` entries of :func:`observe`), acting every ``every`` controller
+    ticks from t = 0 (``ticks``: controller ticks per grid step); its action,
+    saturated to ``[fuel_min, fuel_max]``, is the plant fuel until the next sample
+    (no injector tolerance), and the traditional controller runs in the background."""
+    batch, n = pa_in.shape
+    out = np.empty((len(OUTPUTS), batch, n))
     ts = ctrl[_TS]
     h = ts / substeps
     n_hist = (n - 1) * ticks * substeps + 1
-    e_thr = np.exp(-h / plant[_TAUT])
-    a1 = 0.5 * h * plant[_KX1]
-    a2 = 0.5 * h * plant[_KX2]
     for b in prange(batch):
-        hist = np.empty(n_hist)  # right values (after a tick's fuel change)
-        hleft = np.empty(n_hist + 1)  # left values
-        th_f, pm, mp = 0.0, plant[_PM0], plant[_MP0]
-        pm_prev = pm
-        x1, x2 = plant[_AF0], plant[_AF0]
-        phat, integ = plant[_PM0], 0.0
-        normal, power, fail = False, False, False
-        mode, af_ref = 1.0, ctrl[_AFR]
-        f_cmd = ctrl[_F0]
-        pa, es = pa_in[b, 0], es_in[b, 0]
-        nn = min(max(es, 900.0), 1100.0)
-        omega = nn * np.pi / 30.0
-        theta = min(max(th_f, 0.0), 90.0)
-        mc = plant[_FPUMP] * pumping_poly(omega, pm)
-        c = np.pi * mc / omega
-        x = plant[_FKAP] * lookup2(_WW_N, _WW_C, _KAPPA, nn, c)
-        tau = plant[_FTAU] * lookup2(_WW_N, _WW_C, _TAU_WW, nn, c)
-        hist[0] = mc / (x * plant[_FINJ] * f_cmd + mp / tau)
-        hleft[0] = hist[0]
-        back_old = -min(max(lookup2(_D_N, _D_C, _DELAY, nn, c), 0.0), plant[_DMAX]) / h
-        step = 0
+        hist = np.empty(n_hist)
+        hleft = np.empty(n_hist)
+        state = np.empty(N_STATE)
+        z = np.empty(N_CTRL)
+        work = np.empty(2 * net.dims.max())
+        obs = np.empty(N_OBS)
+        act = np.empty(1)
+        initial_state(state, z, es_in[b, 0], plant, ctrl, h)
+        fuel = 0.0
         for k in range(n):
-            maf, _ = throttle_flow(theta, pm, plant[_PA])
-            out[0, b, k] = x2
-            out[1, b, k] = abs(x2 - af_ref) / af_ref
-            out[2, b, k] = af_ref
-            out[3, b, k] = hist[step]
-            out[4, b, k] = pm
-            out[5, b, k] = theta
-            out[6, b, k] = maf
-            out[7, b, k] = mc
-            out[8, b, k] = plant[_FINJ] * f_cmd
-            out[9, b, k] = mode
-            if k == n - 1:
-                break
-            pa, es = pa_in[b, k], es_in[b, k]
-            nn = min(max(es, 900.0), 1100.0)
-            omega = nn * np.pi / 30.0
-            for tick in range(ticks):
-                fuel = plant[_FINJ] * f_cmd
-                for _ in range(substeps):
-                    step += 1
-                    t = step * h
-                    th_f = pa + (th_f - pa) * e_thr
-                    theta = min(max(th_f, 0.0), 90.0)
-                    if step == 1:
-                        pm_new = implicit_pressure(pm, theta, omega, h, plant)
-                    else:
-                        pm_new = implicit_pressure(
-                            (4.0 * pm - pm_prev) / 3.0, theta, omega, 2.0 * h / 3.0, plant
-                        )
-                    pm_prev, pm = pm, pm_new
-                    mc = plant[_FPUMP] * pumping_poly(omega, pm)
-                    c = np.pi * mc / omega
-                    x = plant[_FKAP] * lookup2(_WW_N, _WW_C, _KAPPA, nn, c)
-                    tau = plant[_FTAU] * lookup2(_WW_N, _WW_C, _TAU_WW, nn, c)
-                    m_inf = (1.0 - x) * fuel * tau
-                    mp = m_inf + (mp - m_inf) * np.exp(-h / tau)
-                    mf = x * fuel + mp / tau
-                    hist[step] = mc / mf
-                    hleft[step] = hist[step]
-                    d = min(max(lookup2(_D_N, _D_C, _DELAY, nn, c), 0.0), plant[_DMAX])
-                    back = (t - d) / h
-                    # trapezoidal rule with the exact step mean of the delayed signal
-                    avg = _history_mean(hleft, hist, back_old, back, plant[_AF0])
-                    back_old = back
-                    x1_new = ((1.0 - a1) * x1 + 2.0 * a1 * avg) / (1.0 + a1)
-                    x2 = ((1.0 - a2) * x2 + a2 * (x1 + x1_new)) / (1.0 + a2)
-                    x1 = x1_new
-                # controller tick at t = 0.01 K: mode logic, then the fuel computation
-                big_k = k * ticks + tick + 1
-                t_tick = big_k * ts
-                maf, _ = throttle_flow(theta, pm, plant[_PA])
-                maf_meas = plant[_FMAF] * maf
-                af_meas = -1.0 if t_tick >= plant[_TFAULT] - 1e-9 else plant[_FAF] * x2
-                if t_tick >= ctrl[_TNORM] - 1e-9:
-                    normal = True
-                power = theta >= (ctrl[_POFF] if power else ctrl[_PON])
-                if af_meas <= -1.0:
-                    fail = True
-                closed = not (fail or (not normal) or power)
-                mode = 0.0 if closed else 1.0
-                af_ref = ctrl[_AFRP] if (normal and power) else ctrl[_AFR]
-                mhat = pumping_poly(omega, phat)
-                phat = phat + ts * plant[_RTV] * (maf_meas - mhat)
-                mult = 1.0
-                if closed:
-                    e = af_meas - af_ref
-                    integ += ctrl[_KI] * ts * e
-                    mult = max(1.0 + ctrl[_KP] * e + integ, 0.0)
-                f_cmd = min(max(mhat / af_ref * mult, ctrl[_FMIN]), ctrl[_FMAX])
-                hist[step] = mc / (x * plant[_FINJ] * f_cmd + mp / tau)
+            for j in range(ticks):
+                tick = k * ticks + j
+                if tick % every == 0:
+                    observe(state, z, es_in[b, k], tick * ts, plant, obs)
+                    mlp_act(net, obs, work, act)
+                    fuel = min(max(act[0], ctrl[_FMIN]), ctrl[_FMAX])
+                    set_fuel(state, hist, fuel)
+                if j == 0:
+                    _write_outputs(out, b, k, state, z, hist, fuel, plant)
+                    if k == n - 1:
+                        break
+                advance(
+                    state,
+                    z,
+                    hist,
+                    hleft,
+                    pa_in[b, k],
+                    es_in[b, k],
+                    fuel,
+                    False,
+                    1,
+                    tick,
+                    substeps,
+                    plant,
+                    ctrl,
+                )
     return out
 
 
@@ -497,8 +727,8 @@ class AbstractFuelControl(GridSystem):
             name="afc-t",
         )
         self.params = p
-        self._plant = _array(p, _PLANT_FIELDS)
-        self._ctrl = _array(p, _CTRL_FIELDS)
+        self._plant = plant_array(p)
+        self._ctrl = controller_array(p)
 
     def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
         out = _simulate_batch(
@@ -512,12 +742,45 @@ class AbstractFuelControl(GridSystem):
         return dict(zip(OUTPUTS, out, strict=True))
 
 
-def make_afc_t(**overrides: Any) -> Benchmark:
-    """The ``afc-t`` entry; ``overrides`` replace fields of :class:`AFCParams`."""
-    p = replace_params(AFCParams(), overrides, benchmark="afc-t")
-    system = AbstractFuelControl(p)
+class AbstractFuelControlDRL(AbstractFuelControl):
+    """The AFC loop under a trained agent (``afc-ddpg``, ``afc-ppo``, ``afc-a2c``): every
+    ``agent_ts`` the agent's action, saturated to ``[fuel_min, fuel_max]`` g/s, is the fuel
+    entering the wall wetting (the model's ``control_switch = 0``); the outputs are those of
+    :class:`AbstractFuelControl` (``fuel`` is the saturated action, ``AFref`` and ``mode``
+    those of the traditional controller running in the background)."""
+
+    def __init__(self, params: AFCParams, agent_id: str) -> None:
+        super().__init__(params)
+        self.name = agent_id
+        self.agent, self.agent_info = load_agent(agent_id)
+        if not (1 <= self.agent.n_obs <= N_OBS and self.agent.n_act == 1):
+            raise ValueError(
+                f"{agent_id}: the agent must map at most {N_OBS} observations to one action, "
+                f"got {self.agent.n_obs} -> {self.agent.n_act}"
+            )
+
+    def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        p = self.params
+        out = _simulate_batch_drl(
+            np.ascontiguousarray(u[:, :, 0]),
+            np.ascontiguousarray(u[:, :, 1]),
+            self._plant,
+            self._ctrl,
+            self.agent,
+            p.ticks_per_sample,
+            p.ticks_per_agent_sample,
+            p.substeps,
+        )
+        return dict(zip(OUTPUTS, out, strict=True))
+
+
+# -- registration -------------------------------------------------------------------------
+
+
+def _benchmark(id: str, system: AbstractFuelControl, controller: str) -> Benchmark:
+    """An AFC entry: the RQ2 inputs and the specs shared by every controller."""
     return Benchmark(
-        id="afc-t",
+        id=id,
         system=system,
         inputs=InputSpec.uniform(system.inputs, PiecewiseConstant(5)),
         spec_texts={
@@ -529,13 +792,47 @@ def make_afc_t(**overrides: Any) -> Benchmark:
         },
         description=(
             "Toyota abstract fuel control (throttle, manifold, wall wetting, delay, A/F "
-            "sensor) under the 10 ms PI + feed-forward controller (open loop for 10 s); inputs "
-            "Pedal_Angle in [8.8, 61.1] deg and Engine_Speed in [900, 1100] rpm, 5 pieces of "
-            "6 s each. S1: mu = |AF - 14.7| / 14.7 <= 0.2 on [0, 30]; S1-rq2 is the Breach "
-            "string (the RQ2 table)."
+            f"sensor) under {controller}; inputs Pedal_Angle in [8.8, 61.1] deg and "
+            "Engine_Speed in [900, 1100] rpm, 5 pieces of 6 s each. S1: mu = |AF - 14.7| / "
+            "14.7 <= 0.2 on [0, 30]; S1-rq2 is the Breach string (the RQ2 table)."
         ),
-        params=p,
+        params=system.params,
     )
 
 
+def make_afc_t(**overrides: Any) -> Benchmark:
+    """The ``afc-t`` entry; ``overrides`` replace fields of :class:`AFCParams`."""
+    p = replace_params(AFCParams(), overrides, benchmark="afc-t")
+    return _benchmark(
+        "afc-t",
+        AbstractFuelControl(p),
+        "the 10 ms PI + feed-forward controller (open loop for 10 s)",
+    )
+
+
+#: Observations per agent (card §6): DDPG reads the first six of :func:`observe`.
+AGENT_OBSERVATIONS = {"afc-ddpg": 6, "afc-ppo": 7, "afc-a2c": 7}
+
+
+def _drl_factory(agent_id: str) -> Any:
+    """The factory of the entry ``agent_id`` (the plant of :class:`AFCParams`, overridable)."""
+
+    def make_afc_drl(**overrides: Any) -> Benchmark:
+        p = replace_params(AFCParams(), overrides, benchmark=agent_id)
+        algo = agent_id.split("-")[1].upper()
+        mu = ", delayed mu" if AGENT_OBSERVATIONS[agent_id] == 7 else ""
+        return _benchmark(
+            agent_id,
+            AbstractFuelControlDRL(p, agent_id),
+            f"the {algo} agent (fuel command in [0.13, 1.66] g/s every {p.agent_ts:g} s from "
+            f"omega, theta, MAF, af_meas, AFref, AF{mu})",
+        )
+
+    make_afc_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace AFCParams fields."
+    return make_afc_drl
+
+
 register("afc-t", make_afc_t)
+for _agent in AGENT_OBSERVATIONS:
+    if _agent in available_agents():
+        register(_agent, _drl_factory(_agent))
