@@ -129,12 +129,13 @@ RECIPES: dict[str, Recipe] = {
         ),
         policy=dict(activation="tanh", net_arch=dict(pi=[3], qf=[50, 25])),
         noise=("ou", 0.01),
-        stop_reward=1500.0,
+        stop_reward=2000.0,
         note=(
             "card: actor 3-FC3-tanh-FC1, critic FC50-FC25 (+ action FC25), lr 1e-4 / 1e-3, "
             "tau 1e-3, gamma 1.0, batch 64, buffer 1e6, OU sigma 0.3 (decay 1e-5), 5000 "
-            "episodes (1.5M steps), stop at a 20-episode average of 1500 (kept). Here: at "
-            "most 150k steps (a tenth), so lr 1e-3 for both, tau 5e-3 "
+            "episodes (1.5M steps), stop at a 20-episode average of 1500. Here: at most 150k "
+            "steps (a tenth), so lr 1e-3 for both, tau 5e-3; stop at 2000 (at 1500 the run "
+            "stopped after 27k steps with S1 in only 70/100 RQ1 runs) "
             "and batch 256; gamma 0.99 (gamma 1 with time-limit bootstrapping has no finite "
             "value); n-step 20 (the TD3 script's value; DDPG's is not in the card); OU sigma "
             "0.01 of the normalised range (0.5 units of V: the reward band is 0.1 m, and one "
