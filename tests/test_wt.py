@@ -168,7 +168,7 @@ def test_drl_pitch_cap_makes_s1_unfalsifiable():
     tr = simulate(capped, STEP_8_16)
     assert tr["theta_d"].max() <= math.degrees(DRL_PITCH_CAP) + 1e-9
     assert robustness(capped.spec("S1"), tr) > 0.4
-    with pytest.raises(NotImplementedError, match="agent"):
+    with pytest.raises(ValueError, match="agent"):  # the agent runs in wt-ddpg / wt-ppo
         make("wt-t", torque_controller="agent")
     with pytest.raises(UnknownNameError):
         make("wt-t", no_such_parameter=1.0)

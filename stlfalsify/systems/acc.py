@@ -65,6 +65,13 @@ action is saturated to ``[a_min, a_max]`` and held; the loop stops at the card's
 ``RQ1_DRL_SETTINGS``). The plant step :func:`advance`, :func:`observe` and :func:`is_done`
 are shared by both loops and the training environment (:mod:`stlfalsify.rl.envs.acc`).
 
+Hybrids (``acc-hs``, ``acc-hr0.1``, ``acc-hr1``, ``acc-ha``, RQ3, card §7; registered when
+``acc-ddpg`` ships): the MPC (the RQ3 models' copy, horizon 50 and behaviour 0.5) and the
+DDPG agent both act every ``dt``; the applied command is the MPC's when ``d_rel - d_safe >
+5`` m (``hs``), when a held ``N(0, 1)`` draw is positive (``hr``: 0.1 s or 1 s, the same
+sequence in every simulation as with the artifact's seed 0) or the mean (``ha``). The MPC
+keeps running on its own previous move (:mod:`~stlfalsify.systems.controllers.hybrid`).
+
 Requirements. ``S1`` ... ``S5`` are the paper's Table 2 with I = [0, 50] (windows are cut
 at the trace end, so they also read a 30-s RQ1 trace); ``S1-rq2`` is the Breach script's
 string (``d_safe`` written out, hard-coding 1.4 s and 10 m), the spec behind the RQ2 table.
@@ -84,6 +91,15 @@ from numpy.typing import NDArray
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
 from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
+from stlfalsify.systems.controllers.hybrid import (
+    HYBRID_VARIANTS,
+    SwitchRule,
+    blend,
+    check_switch_seed,
+    simulation_seeds,
+    switch_rule,
+    switch_weight,
+)
 from stlfalsify.systems.controllers.mlp import MLP, mlp_act
 from stlfalsify.systems.controllers.mpc import LinearMPC, MPCData, mpc_step
 from stlfalsify.systems.registry import Benchmark, register, replace_params
@@ -161,9 +177,33 @@ class ACCDRLParams(ACCParams):
     terminate: bool = True
 
 
+@dataclass(frozen=True)
+class ACCHybridParams(ACCParams):
+    """Parameters of the hybrids (``acc-hs``, ``acc-hr0.1``, ``acc-hr1``, ``acc-ha``; card §7):
+    the plant and inputs of :class:`ACCParams` (RQ2 falsification: T = 50 s, ``v0_lead = 40``),
+    the MPC copy of the RQ3 models (horizon 50, ``ControllerBehavior`` 0.5), and the switch:
+    ``switch_threshold`` (m, ``switch_distance``: the MPC acts when ``d_rel - d_safe`` exceeds
+    it), ``switch_seed`` and ``switch_per_simulation`` (the random rule's seed, the same
+    switching sequence in every simulation unless ``switch_per_simulation``;
+    :func:`~stlfalsify.systems.controllers.hybrid.simulation_seeds`)."""
+
+    mpc_horizon: int = 50
+    controller_behavior: float = 0.5
+    switch_threshold: float = 5.0  # m, switch_distance of the scenario rule
+    switch_seed: int = 0  # the Random Number block's seed
+    switch_per_simulation: bool = False  # the artifact's seed is fixed (card §7)
+
+    def __post_init__(self) -> None:
+        check_switch_seed(self.switch_seed, "acc hybrid")
+        super().__post_init__()
+
+
 #: Overrides for the RQ1 evaluation setting of a DRL entry (card §2.3, §6.1: the evaluation
 #: model ANDs ``isdone`` with 0): ``make("acc-ddpg", **RQ1_DRL_SETTINGS)``.
 RQ1_DRL_SETTINGS = {**RQ1_SETTINGS, "terminate": False}
+
+#: The agent of every ACC hybrid (card §7: DDPG_9_22).
+HYBRID_AGENT = "acc-ddpg"
 
 
 # -- plant --------------------------------------------------------------------------------
@@ -279,6 +319,10 @@ OUTPUTS = (
 #: Outputs of the DRL loops: those of ``acc-t`` with ``qp_status`` (no QP) replaced by
 #: ``isdone`` (1 where the card's termination condition holds).
 DRL_OUTPUTS = (*OUTPUTS[:-1], "isdone")
+#: Outputs of the hybrids: those of ``acc-t`` (``qp_status`` and ``spacing_mode`` the MPC's,
+#: which runs at every sample) and ``controller``, the MPC's weight in the applied command
+#: (1: the MPC acted, 0: the agent, 0.5: the average).
+HYBRID_OUTPUTS = (*OUTPUTS, "controller")
 
 
 @njit(cache=True)
@@ -300,6 +344,37 @@ def _record(out, b, k, x, a_cmd, t_gap, d_default, spacing_mode, last):
     out[11, b, k] = last
 
 
+@njit(cache=True)
+def _mpc_act(x, speed: MPCData, spacing: MPCData, consts, xc, r, no_md, a_prev, memory):
+    """One move of the MPC at the plant state ``x``: ``(a, status, spacing_mode)`` with ``a``
+    (1,) the command (m/s²) and ``status`` the QP's.
+
+    ``consts`` starts ``[v_set, t_gap, d_default]``; the mode is spacing control when the
+    measured ``d_rel < d_safe``. ``a_prev`` (1,) is the MPC's previous move, ``memory`` its
+    QP warm start (updated); ``xc`` (4,), ``r`` (p, 2) (column 1 the spacing reference) and
+    ``no_md`` (p + 1, 0) are the caller's buffers.
+    """
+    v_set, t_gap, d_default = consts[0], consts[1], consts[2]
+    d_rel = x[X_LEAD] - x[X_EGO]
+    d_safe = d_default + t_gap * x[V_EGO]
+    spacing_mode = d_rel < d_safe
+    r[:, 0] = min(v_set, x[V_LEAD]) if spacing_mode else v_set
+    xc[0], xc[1], xc[2], xc[3] = d_rel, x[V_EGO], x[A_EGO], x[V_LEAD]
+    data = spacing if spacing_mode else speed
+    a, status, _ = mpc_step(data, xc, r, no_md, a_prev, memory)
+    return a, status, spacing_mode
+
+
+@njit(cache=True)
+def _drl_act(net: MLP, x, consts, obs, work, act):
+    """The agent's command (m/s²) at the plant state ``x``: its action on the observation of
+    :func:`observe` (written into ``obs``), through the RL models' ``Saturation`` block
+    ``[a_min, a_max]``. ``consts = [v_set, t_gap, d_default, a_min, a_max]``."""
+    observe(x, consts[0], consts[1], consts[2], obs)
+    mlp_act(net, obs, work, act)
+    return min(max(act[0], consts[3]), consts[4])
+
+
 @njit(cache=True, parallel=True)
 def _simulate_batch(u_lead, x0, a_plant, b_plant, speed: MPCData, spacing: MPCData, consts, p):
     """Outputs ``(len(OUTPUTS), B, n)`` for lead commands ``u_lead`` ``(B, n)`` on the grid.
@@ -307,7 +382,7 @@ def _simulate_batch(u_lead, x0, a_plant, b_plant, speed: MPCData, spacing: MPCDa
     ``consts = [v_set, t_gap, d_default]``; ``p`` is the MPC horizon (both modes). The mode
     is spacing control when the measured ``d_rel < d_safe``, else speed control.
     """
-    v_set, t_gap, d_default = consts[0], consts[1], consts[2]
+    t_gap, d_default = consts[1], consts[2]
     batch, n = u_lead.shape
     nx = x0.size
     out = np.empty((len(OUTPUTS), batch, n))
@@ -321,13 +396,9 @@ def _simulate_batch(u_lead, x0, a_plant, b_plant, speed: MPCData, spacing: MPCDa
         memory = np.zeros(speed.nz + 1, np.int64)
         a_cmd = np.zeros(1)  # u(k-1); the block starts from the nominal 0
         for k in range(n):
-            d_rel = x[X_LEAD] - x[X_EGO]
-            d_safe = d_default + t_gap * x[V_EGO]
-            spacing_mode = d_rel < d_safe
-            r[:, 0] = min(v_set, x[V_LEAD]) if spacing_mode else v_set
-            xc[0], xc[1], xc[2], xc[3] = d_rel, x[V_EGO], x[A_EGO], x[V_LEAD]
-            data = spacing if spacing_mode else speed
-            a_cmd, status, _ = mpc_step(data, xc, r, no_md, a_cmd, memory)
+            a_cmd, status, spacing_mode = _mpc_act(
+                x, speed, spacing, consts, xc, r, no_md, a_cmd, memory
+            )
             _record(out, b, k, x, a_cmd[0], t_gap, d_default, spacing_mode, status)
             if k == n - 1:
                 break
@@ -348,7 +419,7 @@ def _simulate_batch_drl(u_lead, x0, a_plant, b_plant, net: MLP, consts, terminat
     sample where :func:`is_done` holds, as the RQ2 RL models do, and every later sample
     repeats that one (so robustness reads the truncated trace).
     """
-    v_set, t_gap, d_default, a_min, a_max = consts[0], consts[1], consts[2], consts[3], consts[4]
+    t_gap, d_default = consts[1], consts[2]
     batch, n = u_lead.shape
     nx = x0.size
     n_out = len(DRL_OUTPUTS)
@@ -365,12 +436,59 @@ def _simulate_batch_drl(u_lead, x0, a_plant, b_plant, net: MLP, consts, terminat
                 for i in range(n_out):
                     out[i, b, k] = out[i, b, k - 1]
                 continue
-            observe(x, v_set, t_gap, d_default, obs)
-            mlp_act(net, obs, work, act)
-            a_cmd = min(max(act[0], a_min), a_max)
+            a_cmd = _drl_act(net, x, consts, obs, work, act)
             done = is_done(x, t_gap, d_default)
             _record(out, b, k, x, a_cmd, t_gap, d_default, obs[1] < obs[3], 1.0 if done else 0.0)
             stopped = terminate and done
+            if k == n - 1:
+                break
+            advance(x, x_next, a_plant, b_plant, u_lead[b, k], a_cmd)
+            x, x_next = x_next, x
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _simulate_batch_hybrid(
+    u_lead, x0, a_plant, b_plant, speed, spacing, consts, p, net, rule: SwitchRule, seeds
+):
+    """Outputs ``(len(HYBRID_OUTPUTS), B, n)`` for lead commands ``u_lead`` ``(B, n)`` under a
+    hybrid of the MPC (controller A) and the agent ``net`` (B), both acting every sample.
+
+    The MPC is :func:`_simulate_batch`'s (``consts = [v_set, t_gap, d_default, a_min,
+    a_max]``, horizon ``p``), the agent :func:`_simulate_batch_drl`'s (saturated, no
+    termination: the hybrid models AND ``isdone`` with 0). The applied command is
+    :func:`~stlfalsify.systems.controllers.hybrid.blend` of the two with the MPC's weight
+    :func:`~stlfalsify.systems.controllers.hybrid.switch_weight` under ``rule`` (the scenario
+    rule reads ``d_rel - d_safe``), ``seeds`` (B,) the simulations' switch seeds. The MPC
+    runs in the background: its rate penalty and warm start follow its *own* previous move
+    (card §5: the block has no applied-MV input), while its state is measured from the plant.
+    """
+    t_gap, d_default = consts[1], consts[2]
+    batch, n = u_lead.shape
+    nx = x0.size
+    out = np.empty((len(HYBRID_OUTPUTS), batch, n))
+    for b in prange(batch):
+        x = x0.copy()
+        x_next = np.empty(nx)
+        xc = np.empty(4)
+        r = np.empty((p, 2))
+        r[:, 1] = d_default
+        no_md = np.zeros((p + 1, 0))
+        memory = np.zeros(speed.nz + 1, np.int64)
+        a_mpc = np.zeros(1)
+        work = np.empty(2 * net.dims.max())
+        obs = np.empty(5)
+        act = np.empty(1)
+        for k in range(n):
+            a_mpc, status, spacing_mode = _mpc_act(
+                x, speed, spacing, consts, xc, r, no_md, a_mpc, memory
+            )
+            a_drl = _drl_act(net, x, consts, obs, work, act)
+            gap = x[X_LEAD] - x[X_EGO] - (d_default + t_gap * x[V_EGO])
+            w = switch_weight(rule, seeds[b], k, gap)
+            a_cmd = blend(w, a_mpc[0], a_drl)
+            _record(out, b, k, x, a_cmd, t_gap, d_default, spacing_mode, status)
+            out[len(OUTPUTS), b, k] = w
             if k == n - 1:
                 break
             advance(x, x_next, a_plant, b_plant, u_lead[b, k], a_cmd)
@@ -455,6 +573,46 @@ class AdaptiveCruiseControlDRL(_ACCLoop):
         return dict(zip(DRL_OUTPUTS, out, strict=True))
 
 
+class AdaptiveCruiseControlHybrid(_ACCLoop):
+    """The ACC loop under a hybrid (card §7): the MPC (:class:`AdaptiveCruiseControl`'s, with
+    the RQ3 copy's settings) and the DDPG agent ``acc-ddpg`` (saturated to ``[a_min, a_max]``)
+    both act every ``dt``; ``variant`` (a key of
+    :data:`~stlfalsify.systems.controllers.hybrid.HYBRID_VARIANTS`) picks the applied command:
+
+    * ``hs``: the MPC when ``d_rel - d_safe > switch_threshold`` (5 m), else the agent;
+    * ``hr0.1`` / ``hr1``: the MPC when an ``N(0, 1)`` draw held for 0.1 s / 1 s is positive;
+    * ``ha``: the mean of the two commands.
+
+    Outputs :data:`HYBRID_OUTPUTS` (``a_ego`` the applied command).
+    """
+
+    def __init__(self, params: ACCHybridParams, variant: str) -> None:
+        super().__init__(params, HYBRID_OUTPUTS, f"acc-{variant}")
+        self.variant = variant
+        self.rule = switch_rule(variant, params.dt, params.switch_threshold, inclusive=False)
+        self.speed_mpc, self.spacing_mpc = build_mpc(params, False), build_mpc(params, True)
+        self.agent, self.agent_info = load_agent(HYBRID_AGENT)
+        p = params
+        self._consts = np.array([p.v_set, p.t_gap, p.d_default, p.a_min, p.a_max])
+
+    def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        p = self.params
+        out = _simulate_batch_hybrid(
+            np.ascontiguousarray(u[:, :, 0]),
+            self._x0,
+            self._a,
+            self._b,
+            self.speed_mpc.data,
+            self.spacing_mpc.data,
+            self._consts,
+            p.mpc_horizon,
+            self.agent,
+            self.rule,
+            simulation_seeds(u, p.switch_seed, p.switch_per_simulation),
+        )
+        return dict(zip(HYBRID_OUTPUTS, out, strict=True))
+
+
 # -- registration -------------------------------------------------------------------------
 
 
@@ -518,7 +676,31 @@ def _drl_factory(agent_id: str) -> Any:
     return make_acc_drl
 
 
+def _hybrid_factory(variant: str) -> Any:
+    """The factory of the hybrid ``acc-<variant>`` (:class:`ACCHybridParams`, overridable)."""
+    id = f"acc-{variant}"
+
+    def make_acc_hybrid(**overrides: Any) -> Benchmark:
+        p = replace_params(ACCHybridParams(), overrides, benchmark=id)
+        rule = {
+            "hs": f"the MPC when d_rel - d_safe > {p.switch_threshold:g} m, else DDPG",
+            "ha": "the mean of the MPC's and DDPG's commands",
+        }.get(variant, f"the MPC or DDPG by the sign of an N(0,1) draw held {variant[2:]} s")
+        return _benchmark(
+            id,
+            AdaptiveCruiseControlHybrid(p, variant),
+            f"a hybrid of its MPC and the DDPG agent ({rule})",
+            "RQ1_SETTINGS",
+        )
+
+    make_acc_hybrid.__doc__ = f"The ``{id}`` entry; ``overrides`` replace ACCHybridParams fields."
+    return make_acc_hybrid
+
+
 register("acc-t", make_acc_t)
 for _agent in ("acc-ddpg", "acc-td3", "acc-sac"):
     if _agent in available_agents():
         register(_agent, _drl_factory(_agent))
+if HYBRID_AGENT in available_agents():
+    for _variant in HYBRID_VARIANTS:
+        register(f"acc-{_variant}", _hybrid_factory(_variant))

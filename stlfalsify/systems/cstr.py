@@ -62,6 +62,13 @@ EKF correction), :func:`observe`, the controller, :func:`regulate` (DRL only) an
 (:mod:`stlfalsify.rl.envs.cstr`) share these functions. The DRL entries have the inputs and
 the requirements of ``cstr-t``.
 
+Hybrids (``cstr-hs``, ``cstr-hr0.1``, ``cstr-hr1``, ``cstr-ha``, RQ3, card §7; registered
+when ``cstr-td3`` ships): TD3 (through its regulator) and the NMPC act every step on the one
+EKF; the applied ``Tc`` is TD3's when ``error >= 0.1`` (``hs``), when a held ``N(0, 1)`` draw
+is positive (``hr``: 0.1 s or 1 s, the same sequence in every simulation as with the
+artifact's seed 0), or the mean (``ha``). It drives the plant, the EKF and the NMPC's
+``last_mv``, which starts at 0 (card §10.3: the NMPC's first move is within 5 K of 0).
+
 Numerics and modelling choices (the reference card leaves these open):
 
 * **Plant: RK4, ``substeps`` steps per 0.1-s interval** (default 1), with ``Tc``, ``CA_i``,
@@ -103,6 +110,15 @@ from numpy.typing import NDArray
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
 from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
+from stlfalsify.systems.controllers.hybrid import (
+    HYBRID_VARIANTS,
+    SwitchRule,
+    blend,
+    check_switch_seed,
+    simulation_seeds,
+    switch_rule,
+    switch_weight,
+)
 from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.controllers.qp import QP_OPTIMAL, solve_qp
 from stlfalsify.systems.registry import Benchmark, register, replace_params
@@ -215,6 +231,29 @@ class CSTRParams:
         }
         return np.array([float(values[name]) for name in _CTRL_FIELDS])
 
+
+@dataclass(frozen=True)
+class CSTRHybridParams(CSTRParams):
+    """Parameters of the hybrids (``cstr-hs``, ``cstr-hr0.1``, ``cstr-hr1``, ``cstr-ha``; card
+    §7): those of :class:`CSTRParams` with the NMPC's ``last_mv`` starting at ``tc0 = 0`` (the
+    hybrid models' Unit Delay has no initial condition), and the switch: ``switch_threshold``
+    (kgmol/m³, ``switch_error``: TD3 acts when ``error >= switch_threshold``), ``switch_seed``
+    and ``switch_per_simulation`` (the random rule's seed, the same switching sequence in every
+    simulation unless ``switch_per_simulation``;
+    :func:`~stlfalsify.systems.controllers.hybrid.simulation_seeds`)."""
+
+    tc0: float = 0.0  # K, the NMPC's last_mv at t = 0 (hybrid models: Unit Delay IC 0)
+    switch_threshold: float = 0.1  # kgmol/m³, switch_error of the scenario rule
+    switch_seed: int = 0  # the Random Number block's seed
+    switch_per_simulation: bool = False  # the artifact's seed is fixed (card §7, §10.4)
+
+    def __post_init__(self) -> None:
+        check_switch_seed(self.switch_seed, "cstr hybrid")
+        super().__post_init__()
+
+
+#: The agent of every CSTR hybrid (card §7: TD3).
+HYBRID_AGENT = "cstr-td3"
 
 # Layout of the model arrays (plant and prediction model) and of the controller array.
 _MODEL_FIELDS = ("f_over_v", "ua", "heat", "k0", "e_over_r")
@@ -575,6 +614,9 @@ def regulate(action, tc_prev, rate):
 # -- closed loop --------------------------------------------------------------------------------
 
 OUTPUTS = ("error", "RC", "CA", "T", "r", "Tc", "CA_i", "T_hat", "CA_hat", "dist_hat")
+#: Outputs of the hybrids: :data:`OUTPUTS` (``Tc`` the applied command) and ``controller``,
+#: TD3's weight in it (1: TD3 acted, 0: the NMPC, 0.5: the average).
+HYBRID_OUTPUTS = (*OUTPUTS, "controller")
 
 
 @njit(cache=True, error_model="numpy")
@@ -653,6 +695,61 @@ def _simulate_batch_drl(
     return out
 
 
+@njit(cache=True, parallel=True, error_model="numpy")
+def _simulate_batch_hybrid(
+    dist, r, ca_feed, t_feed, x0, tc0, p0, plant, model, ctrl, substeps, net, tc0_rl, rate,
+    rule: SwitchRule, seeds,
+):  # fmt: skip
+    """Outputs ``(len(HYBRID_OUTPUTS), B, n)`` for disturbances ``dist`` ``(B, n)`` under a
+    hybrid of the agent ``net`` (controller A, through its change-rate regulator) and the
+    NMPC (B), both acting every step on the one EKF (card §7).
+
+    The agent branch is :func:`_simulate_batch_drl`'s, its regulator tracking its *own*
+    output (``tc0_rl`` at t = 0, bound ``rate``); the NMPC is :func:`_simulate_batch`'s with
+    ``last_mv`` the *applied* ``Tc`` of the previous step (``tc0`` at t = 0). The applied
+    ``Tc`` (:func:`~stlfalsify.systems.controllers.hybrid.blend` with TD3's weight
+    :func:`~stlfalsify.systems.controllers.hybrid.switch_weight` under ``rule``, the
+    scenario rule reading ``error = |r - RC|``; ``seeds`` (B,) the switch seeds) drives the
+    plant, the EKF prediction and the NMPC's ``last_mv``.
+    """
+    batch, n = dist.shape
+    out = np.empty((len(HYBRID_OUTPUTS), batch, n))
+    p = int(ctrl[_HOR])
+    nm = p // int(ctrl[_BLK])
+    for b in prange(batch):
+        t, ca = x0[0], x0[1]
+        xh = np.array([x0[0], x0[1], 0.0])
+        cov = p0 * np.eye(3)
+        moves = np.zeros(nm)
+        active = np.zeros(nm + 1, np.int64)
+        work = np.empty((5, max(p, nm)))
+        g, g_try, sens = np.empty((p, nm)), np.empty((p, nm)), np.empty((2, nm))
+        work_net = np.empty(2 * net.dims.max())
+        obs = np.empty(7)
+        act = np.empty(net.low.size)
+        u_prev = tc0
+        tc_rl = tc0_rl
+        for k in range(n):
+            rc = measure(ca, dist[b, k], xh, cov, ctrl)
+            args = (moves, active, model, ctrl, work, g, g_try, sens)
+            tc_mpc = _nmpc(xh, r[k], ca_feed[k], t_feed, u_prev, *args)
+            observe(xh, r[k], ca_feed[k], t_feed, rc, obs)
+            mlp_act(net, obs, work_net, act)
+            tc_rl = regulate(act[0], tc_rl, rate)
+            w = switch_weight(rule, seeds[b], k, abs(r[k] - rc))
+            tc = blend(w, tc_rl, tc_mpc)
+            _record(out, b, k, rc, r[k], ca, t, tc, ca_feed[k], xh)
+            out[len(OUTPUTS), b, k] = w
+            if k == n - 1:
+                break
+            t, ca = advance(t, ca, xh, cov, ca_feed[k], t_feed, tc, plant, model, ctrl, substeps)
+            u_prev = tc
+            for j in range(nm - 1):
+                moves[j] = moves[j + 1]
+            moves[nm - 1] = 0.0
+    return out
+
+
 class CSTR(GridSystem):
     """The ``cstr-t`` closed loop. Input ``dist`` (kgmol/m³); outputs (on the grid):
 
@@ -662,10 +759,12 @@ class CSTR(GridSystem):
     ``T_hat``, ``CA_hat``, ``dist_hat`` (``x(k|k)``, the last the output-disturbance state).
     """
 
-    def __init__(self, params: CSTRParams) -> None:
+    def __init__(
+        self, params: CSTRParams, outputs: tuple[str, ...] = OUTPUTS, name: str = "cstr-t"
+    ) -> None:
         p = params
         super().__init__(
-            [InputSignal("dist", p.dist_min, p.dist_max)], OUTPUTS, p.horizon, p.dt, name="cstr-t"
+            [InputSignal("dist", p.dist_min, p.dist_max)], outputs, p.horizon, p.dt, name=name
         )
         self.params = p
         self._r = p.reference(self.times)
@@ -720,6 +819,49 @@ class CSTRDRL(CSTR):
             p.regulator_rate,
         )
         return dict(zip(OUTPUTS, out, strict=True))
+
+
+class CSTRHybrid(CSTR):
+    """The CSTR loop under a hybrid (card §7) of the TD3 agent ``cstr-td3`` (through its
+    change-rate regulator) and the NMPC of :class:`CSTR`, both acting every ``dt`` on the
+    one EKF; ``variant`` (a key of
+    :data:`~stlfalsify.systems.controllers.hybrid.HYBRID_VARIANTS`) picks the applied ``Tc``:
+
+    * ``hs``: TD3 when ``error >= switch_threshold`` (0.1), else the NMPC;
+    * ``hr0.1`` / ``hr1``: TD3 when an ``N(0, 1)`` draw held for 0.1 s / 1 s is positive;
+    * ``ha``: the mean of the two commands.
+
+    The NMPC's ``last_mv`` is the applied ``Tc`` (``tc0`` = 0 at t = 0). Outputs
+    :data:`HYBRID_OUTPUTS`.
+    """
+
+    def __init__(self, params: CSTRHybridParams, variant: str) -> None:
+        super().__init__(params, HYBRID_OUTPUTS, f"cstr-{variant}")
+        self.variant = variant
+        self.rule = switch_rule(variant, params.dt, params.switch_threshold, inclusive=True)
+        self.agent, self.agent_info = load_agent(HYBRID_AGENT)
+
+    def _simulate(self, u: F64) -> dict[str, F64]:
+        p = self.params
+        out = _simulate_batch_hybrid(
+            np.ascontiguousarray(u[:, :, 0]),
+            self._r,
+            self._ca_feed,
+            p.t_feed,
+            self._x0,
+            p.tc0,
+            p.p0,
+            self._plant,
+            self._model,
+            self._ctrl,
+            p.substeps,
+            self.agent,
+            p.regulator_tc0,
+            p.regulator_rate,
+            self.rule,
+            simulation_seeds(u, p.switch_seed, p.switch_per_simulation),
+        )
+        return dict(zip(HYBRID_OUTPUTS, out, strict=True))
 
 
 # -- registration -------------------------------------------------------------------------------
@@ -781,7 +923,31 @@ def _drl_factory(agent_id: str) -> Any:
     return make_cstr_drl
 
 
+def _hybrid_factory(variant: str) -> Any:
+    """The factory of the hybrid ``cstr-<variant>`` (:class:`CSTRHybridParams`, overridable)."""
+    id = f"cstr-{variant}"
+
+    def make_cstr_hybrid(**overrides: Any) -> Benchmark:
+        p = replace_params(CSTRHybridParams(), overrides, benchmark=id)
+        rule = {
+            "hs": f"TD3 when error >= {p.switch_threshold:g}, else the NMPC",
+            "ha": "the mean of TD3's and the NMPC's Tc",
+        }.get(variant, f"TD3 or the NMPC by the sign of an N(0,1) draw held {variant[2:]} s")
+        return _benchmark(
+            id,
+            CSTRHybrid(p, variant),
+            f"Exothermic CSTR (MathWorks nlmpc example) under a hybrid of its NMPC + EKF and "
+            f"the TD3 agent ({rule}), ",
+        )
+
+    make_cstr_hybrid.__doc__ = f"The ``{id}`` entry; ``overrides`` replace CSTRHybridParams fields."
+    return make_cstr_hybrid
+
+
 register("cstr-t", make_cstr_t)
 for _agent in ("cstr-ddpg", "cstr-ppo", "cstr-td3"):
     if _agent in available_agents():
         register(_agent, _drl_factory(_agent))
+if HYBRID_AGENT in available_agents():
+    for _variant in HYBRID_VARIANTS:
+        register(f"cstr-{_variant}", _hybrid_factory(_variant))

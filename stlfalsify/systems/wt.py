@@ -53,14 +53,27 @@ Numerics and modelling choices (where the reference card leaves things open):
   ``xT0 = v00^2 (1/2 rho pi R^2) / k_Te``, integrator ``I = 0``. The mismatch with a test
   input starting anywhere in [8, 16] gives a start-up transient before 30 s (the specs skip
   it).
-* **Relative wind guard**: ``v`` is floored at 0.1 m/s before ``lambda = R Omega / v``
-  (never active for winds in [8, 16]; it only keeps a pathological input finite).
-* **DRL structure** (for the RL variant, not a benchmark entry yet): ``pitch_cap`` applies the
-  RL models' extra saturation of the pitch command after the anti-windup loop
-  (:data:`DRL_PITCH_CAP` = 0.24 rad; the integrator can still wind above it);
-  ``torque_controller = "agent"`` names the RL models' torque agent (action in
-  :data:`DRL_TORQUE_RANGE` N m, through the same rate limiter and saturation) and is refused
-  until an agent is wired in. The RL models' solver ode1be is not modelled (RK4 for both).
+* **Guards** (not in the model; never active under the traditional loop for winds in
+  [8, 16], where ``lambda`` stays above 4): ``v`` is floored at 0.1 m/s before ``lambda =
+  R Omega / v``, ``lambda`` at :data:`LAMBDA_MIN` = 3 (the lower end of the fitted maps'
+  validity), and ``Omega`` at 0 after every RK4 step (no reverse rotation). They keep a
+  torque agent that stalls the rotor, or a pathological input, finite and physical: below
+  lambda ~ 2 the fitted ``cP`` and ``cT`` turn negative, ``cP / lambda`` diverges as the
+  rotor stops and a negative ``cT`` undamps the tower. A stalled rotor stays at ``Omega =
+  0`` while the generator torque exceeds the aerodynamic one at ``lambda = 3``.
+* **DRL loops** ``wt-ddpg``, ``wt-ppo`` (:class:`WindTurbineDRL`, registered when their
+  weights ship; parameters :func:`drl_params`): the torque law is replaced by the agent, which
+  every ``agent_ts`` = 0.1 s reads :func:`observe`'s observation ``[omega_g_f, theta^-,
+  omega_g_f - omega_g_rated, theta^- - theta_d^-]`` (rad/s and deg, unit delays at the
+  agent's sample, IC 0) and outputs the torque in kN m (:data:`DRL_TORQUE_RANGE` / 1000,
+  times :data:`DRL_ACTION_GAIN`; an agent trained on a normalised box is mapped onto that
+  range, :func:`action_map`), which drives the same rate limiter and saturation.
+  ``pitch_cap`` = :data:`DRL_PITCH_CAP` = 0.24 rad is the RL models' extra saturation of the
+  pitch command after the anti-windup loop (the integrator can still wind above it). The RL
+  models' solver ode1be is not modelled (RK4 for both). The same plant step
+  (:func:`advance`) runs the traditional loop, the DRL loop and the DRL environment
+  :mod:`stlfalsify.rl.envs.wt`. The output ``region`` of a DRL loop is the region the DISCON
+  law would be in (the RL models have no such outport; ``WT4`` reads it).
 
 Requirements. The paper's Table 2 on ``theta`` (filtered pitch, deg): ``S1``
 ``alw_[30,630] theta <= 14.2`` (the requirement of RQ2: ``S1-rq2`` is the Breach string
@@ -85,15 +98,21 @@ from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
+from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
+from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.registry import Benchmark, register, replace_params
 from stlfalsify.trace import Trace
 
 #: Extra saturation of the pitch command in the RL models, rad (13.75 deg).
 DRL_PITCH_CAP = 0.24
-#: Action range of the RL torque agent, N m (``rlNumericSpec`` [21, 47.40291] x 1000).
+#: Torque range of the RL agent's action, N m (``rlNumericSpec`` [21, 47.40291] kN m).
 DRL_TORQUE_RANGE = (21000.0, 47402.91)
+#: The RL models' gain from the agent's action (kN m) to the torque demand (N m).
+DRL_ACTION_GAIN = 1000.0
 
+#: Lower end of the aero maps' validity (card §4); lambda is floored there (a guard).
+LAMBDA_MIN = 3.0
 #: Terms ``(p, q)`` of ``lambda^p theta^q`` of the fitted aero maps (``polyvaln`` order).
 AERO_TERMS = ((3, 0), (2, 1), (2, 0), (1, 2), (1, 1), (1, 0), (0, 3), (0, 2), (0, 1), (0, 0))
 #: Power coefficient ``cP(lambda, theta [rad])``, coefficients of :data:`AERO_TERMS`.
@@ -167,7 +186,8 @@ class WTParams:
     vs_sync_speed: float = 110.61864  # rad/s, region 2.5 zero (121.6805 / 1.1)
     torque_rate: float = 15000.0  # N m/s, torque rate limiter
     torque_max: float = 47402.91  # N m, torque saturation (no lower limit)
-    torque_controller: str = "discon"  # "discon"; "agent" = the RL models' torque agent
+    torque_controller: str = "discon"  # "discon" (wt-t); "agent" = the RL torque agent
+    agent_ts: float = 0.1  # s, sample time of the torque agent (a multiple of dt; "agent")
     # initial conditions (parameter file: from the first sample of ClassA_12_19_1)
     v00: float = 9.607561  # m/s, wind the ICs are computed for
     omega0: float = 1.2173828  # rad/s, rotor speed (11.625 rpm)
@@ -200,11 +220,10 @@ class WTParams:
         if not self.pitch_cap > self.pitch_min:  # also rejects NaN
             raise ValueError(f"wt-t: pitch_cap must exceed pitch_min, got {self.pitch_cap}")
         if self.torque_controller == "agent":
-            raise NotImplementedError(
-                "wt-t: torque_controller='agent' (the DRL torque agent, action in "
-                f"{DRL_TORQUE_RANGE} N m, with pitch_cap={DRL_PITCH_CAP}) is not wired in yet"
-            )
-        if self.torque_controller != "discon":
+            ratio = self.agent_ts / self.dt
+            if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+                raise ValueError(f"wt: agent_ts must be a multiple of dt, got {self.agent_ts}")
+        elif self.torque_controller != "discon":
             raise ValueError(
                 f"wt-t: torque_controller must be 'discon' or 'agent', got "
                 f"{self.torque_controller!r}"
@@ -240,6 +259,9 @@ class WTParams:
 # State layout and parameter array layout.
 X_OM, X_XT, X_VT, X_TH, X_DTH, X_WGF, X_THF, X_I = range(8)
 N_STATES = 8
+# Discrete memory: Memory on the actual pitch, the two rate limiters' outputs, started flag.
+M_THETA, M_THC, M_MG, M_STARTED = range(4)
+N_MEM = 4
 _C_FIELDS = (
     "radius", "gear_ratio", "pitch_omega", "pitch_xi", "filter_tf", "omega_g_rated", "kp",
     "ki", "gs_theta", "anti_windup", "pitch_min", "pitch_max", "pitch_rate", "pitch_cap",
@@ -315,7 +337,7 @@ def _pi_output(x, gs, c):
 def _rhs(x, v0, theta_c, mg, gs, c, cp, ct, dx):
     """Closed-loop derivatives into ``dx``; returns the relative wind ``v`` (m/s)."""
     v = max(v0 - x[X_VT], 0.1)
-    lam = c[_R] * x[X_OM] / v
+    lam = max(c[_R] * x[X_OM] / v, LAMBDA_MIN)
     th = x[X_TH]
     m_aero = c[_MA] * _aero(lam, th, cp) * v * v / lam
     f_aero = c[_FA] * _aero(lam, th, ct) * v * v
@@ -331,66 +353,169 @@ def _rhs(x, v0, theta_c, mg, gs, c, cp, ct, dx):
     return v
 
 
+def initial_state(p: WTParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(x0, mem0)``: the continuous states (layout ``X_*``) and the discrete memory (layout
+    ``M_*``: actual pitch of the ``Memory`` block, rad; pitch command and torque after their
+    rate limiters, rad and N m, both IC 0; a started flag) at t = 0 (parameter-file ICs)."""
+    x0 = np.zeros(N_STATES)
+    x0[X_OM] = p.omega0
+    x0[X_XT] = p.x_t0
+    x0[X_TH] = x0[X_THF] = p.theta0
+    x0[X_WGF] = p.omega0 / p.gear_ratio
+    x0[X_I] = p.theta0 * (1.0 + p.theta0 / p.gs_theta)
+    mem0 = np.zeros(N_MEM)
+    mem0[M_THETA] = p.theta0
+    return x0, mem0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def advance(x, mem, v0, v1, demand, law, c, cp, ct, dt, substeps, k1, k2, k3, k4, xs):
+    """One grid interval ``dt`` (s) of the turbine and its pitch loop, ``x`` and ``mem`` in
+    place; returns the outputs at the interval's start (the :data:`OUTPUTS` up to ``v_rel``,
+    in their units; ``region`` is the DISCON law's region of the state, also under an agent).
+
+    ``x`` (``N_STATES``,) and ``mem`` (``N_MEM``,) as from :func:`initial_state`; ``v0``,
+    ``v1``: wind speeds (m/s) at the interval's ends (linear in between; equal for a hold);
+    ``law`` True: the DISCON torque law drives the torque rate limiter, else ``demand`` (N m,
+    the agent's torque, held); ``c``, ``cp``, ``ct``: :func:`_param_array` and the aero maps;
+    ``substeps`` RK4 steps, each with the discrete elements updated once and held (the rate
+    limiters output their IC 0 at t = 0); ``k1`` ... ``k4``, ``xs``: (``N_STATES``,) scratch.
+    The closed loops and the DRL environment (:mod:`stlfalsify.rl.envs.wt`) share it (inlined
+    into the kernels: a call per grid step would cost half the loop's time).
+    """
+    h = dt / substeps
+    theta_mem, theta_c, m_rl, started = mem[M_THETA], mem[M_THC], mem[M_MG], mem[M_STARTED]
+    theta_out = omega_out = wg_out = mg_out = region_out = thc_out = tha_out = xt_out = 0.0
+    v_out = 0.0
+    for s in range(substeps):
+        gs = 1.0 / (1.0 + theta_mem / c[_GS])
+        _, theta_d = _pi_output(x, gs, c)
+        theta_d = min(theta_d, c[_PCAP])
+        if started == 0.0:  # rate limiters output their IC at t = 0
+            started = 1.0
+            m_raw, region = _torque_law(x[X_WGF], theta_c, c)
+        else:
+            step = c[_PRATE] * h
+            theta_c += min(max(theta_d - theta_c, -step), step)
+            m_raw, region = _torque_law(x[X_WGF], theta_c, c)
+            if not law:
+                m_raw = demand
+            step = c[_TRATE] * h
+            m_rl += min(max(m_raw - m_rl, -step), step)
+        mg = min(m_rl, c[_TMAX])
+        a = s / substeps
+        va = v0 + a * (v1 - v0)
+        vm = v0 + (a + 0.5 / substeps) * (v1 - v0)
+        ve = v0 + (a + 1.0 / substeps) * (v1 - v0)
+        v_rel = _rhs(x, va, theta_c, mg, gs, c, cp, ct, k1)
+        if s == 0:
+            theta_out, omega_out, wg_out = x[X_THF] * _DEG, x[X_OM] * _RPM, x[X_WGF] * _RPM
+            mg_out, region_out, thc_out = mg, region, theta_c * _DEG
+            tha_out, xt_out, v_out = x[X_TH] * _DEG, x[X_XT], v_rel
+        theta_mem = x[X_TH]
+        for i in range(N_STATES):
+            xs[i] = x[i] + 0.5 * h * k1[i]
+        _rhs(xs, vm, theta_c, mg, gs, c, cp, ct, k2)
+        for i in range(N_STATES):
+            xs[i] = x[i] + 0.5 * h * k2[i]
+        _rhs(xs, vm, theta_c, mg, gs, c, cp, ct, k3)
+        for i in range(N_STATES):
+            xs[i] = x[i] + h * k3[i]
+        _rhs(xs, ve, theta_c, mg, gs, c, cp, ct, k4)
+        for i in range(N_STATES):
+            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        x[X_OM] = max(x[X_OM], 0.0)  # no reverse rotation (a guard, see the module docstring)
+    mem[M_THETA], mem[M_THC], mem[M_MG], mem[M_STARTED] = theta_mem, theta_c, m_rl, started
+    return (theta_out, omega_out, wg_out, mg_out, region_out, thc_out, tha_out, xt_out, v_out)
+
+
+@njit(cache=True, inline="always")
+def _record(out, b, k, rec):
+    """``out[:, b, k] = rec`` (the outputs of :func:`advance`)."""
+    out[0, b, k], out[1, b, k], out[2, b, k] = rec[0], rec[1], rec[2]
+    out[3, b, k], out[4, b, k], out[5, b, k] = rec[3], rec[4], rec[5]
+    out[6, b, k], out[7, b, k], out[8, b, k] = rec[6], rec[7], rec[8]
+
+
+def action_map(low: float, high: float) -> tuple[float, float]:
+    """``(offset, gain)`` (N m, N m per action unit): the torque demand ``offset + gain * a``
+    of an agent whose action box is ``[low, high]``. The card's box ``[21, 47.40291]`` (kN m,
+    to float32 rounding) is the RL models' gain x1000 (:data:`DRL_ACTION_GAIN`, offset 0);
+    any other box (a normalised ``[-1, 1]``) maps affinely onto :data:`DRL_TORQUE_RANGE`."""
+    lo, hi = DRL_TORQUE_RANGE
+    if math.isclose(low * DRL_ACTION_GAIN, lo, rel_tol=1e-6) and math.isclose(
+        high * DRL_ACTION_GAIN, hi, rel_tol=1e-6
+    ):
+        return 0.0, DRL_ACTION_GAIN
+    if not high > low:
+        raise ValueError(f"wt: the agent's action box [{low}, {high}] is empty")
+    gain = (hi - lo) / (high - low)
+    return lo - gain * low, gain
+
+
+@njit(cache=True, inline="always")
+def observe(x, theta_prev, theta_d_prev, c, obs):
+    """The DRL torque agent's observation (card §6) into ``obs`` (4,): ``[omega_g_f, theta^-,
+    omega_g_f - omega_g_rated, theta^- - theta_d^-]`` with the filtered generator speed
+    ``omega_g_f`` (rad/s) and the unit-delayed filtered pitch ``theta^-`` and rate-limited
+    pitch command ``theta_d^-`` (deg, the values of the previous agent sample)."""
+    obs[0] = x[X_WGF]
+    obs[1] = theta_prev
+    obs[2] = x[X_WGF] - c[_WRATED]
+    obs[3] = theta_prev - theta_d_prev
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
-def _simulate_batch(wind, x0, c, cp, ct, dt, substeps, interpolate):
+def _simulate_batch(wind, x0, mem0, c, cp, ct, dt, substeps, interpolate):
     """Outputs ``(_N_BASE, B, n)`` for wind speeds ``wind`` ``(B, n)`` (m/s) on the grid."""
     batch, n = wind.shape
     out = np.empty((_N_BASE, batch, n))
-    h = dt / substeps
     for b in prange(batch):
         x = x0.copy()
+        mem = mem0.copy()
         stages = np.empty((5, N_STATES))
         k1, k2, k3, k4, xs = stages[0], stages[1], stages[2], stages[3], stages[4]
-        theta_mem = x0[X_TH]  # Memory block on the actual pitch (gain schedule)
-        theta_c = 0.0  # pitch rate limiter output, IC 0
-        m_rl = 0.0  # torque rate limiter output, IC 0
-        first = True
         for k in range(n):
             w0 = wind[b, k]
             w1 = wind[b, k + 1] if (interpolate and k + 1 < n) else w0
-            for s in range(substeps):
-                gs = 1.0 / (1.0 + theta_mem / c[_GS])
-                _, theta_d = _pi_output(x, gs, c)
-                theta_d = min(theta_d, c[_PCAP])
-                if first:  # rate limiters output their IC at t = 0
-                    first = False
-                    m_raw, region = _torque_law(x[X_WGF], theta_c, c)
-                else:
-                    step = c[_PRATE] * h
-                    theta_c += min(max(theta_d - theta_c, -step), step)
-                    m_raw, region = _torque_law(x[X_WGF], theta_c, c)
-                    step = c[_TRATE] * h
-                    m_rl += min(max(m_raw - m_rl, -step), step)
-                mg = min(m_rl, c[_TMAX])
-                a = s / substeps
-                va = w0 + a * (w1 - w0)
-                vm = w0 + (a + 0.5 / substeps) * (w1 - w0)
-                ve = w0 + (a + 1.0 / substeps) * (w1 - w0)
-                v_rel = _rhs(x, va, theta_c, mg, gs, c, cp, ct, k1)
-                if s == 0:
-                    out[0, b, k] = x[X_THF] * _DEG
-                    out[1, b, k] = x[X_OM] * _RPM
-                    out[2, b, k] = x[X_WGF] * _RPM
-                    out[3, b, k] = mg
-                    out[4, b, k] = region
-                    out[5, b, k] = theta_c * _DEG
-                    out[6, b, k] = x[X_TH] * _DEG
-                    out[7, b, k] = x[X_XT]
-                    out[8, b, k] = v_rel
-                    if k == n - 1:
-                        break
-                theta_mem = x[X_TH]
-                for i in range(N_STATES):
-                    xs[i] = x[i] + 0.5 * h * k1[i]
-                _rhs(xs, vm, theta_c, mg, gs, c, cp, ct, k2)
-                for i in range(N_STATES):
-                    xs[i] = x[i] + 0.5 * h * k2[i]
-                _rhs(xs, vm, theta_c, mg, gs, c, cp, ct, k3)
-                for i in range(N_STATES):
-                    xs[i] = x[i] + h * k3[i]
-                _rhs(xs, ve, theta_c, mg, gs, c, cp, ct, k4)
-                for i in range(N_STATES):
-                    x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            rec = advance(x, mem, w0, w1, 0.0, True, c, cp, ct, dt, substeps, k1, k2, k3, k4, xs)
+            _record(out, b, k, rec)
+    return out
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _simulate_batch_drl(
+    wind, x0, mem0, c, cp, ct, dt, substeps, interpolate, net, every, offset, gain
+):
+    """Outputs ``(_N_BASE, B, n)`` under the torque agent ``net`` (an :class:`MLP`) acting
+    every ``every`` grid steps on :func:`observe`'s observation; ``offset + gain * action``
+    (N m, :func:`action_map`) is the torque demand, held until the next sample."""
+    batch, n = wind.shape
+    out = np.empty((_N_BASE, batch, n))
+    for b in prange(batch):
+        x = x0.copy()
+        mem = mem0.copy()
+        stages = np.empty((5, N_STATES))
+        k1, k2, k3, k4, xs = stages[0], stages[1], stages[2], stages[3], stages[4]
+        work = np.empty(2 * net.dims.max())
+        obs = np.empty(4)
+        act = np.empty(1)
+        theta_prev = theta_d_prev = 0.0  # unit delays, IC Theta0 = 0
+        demand = 0.0
+        for k in range(n):
+            agent_step = k % every == 0
+            if agent_step:
+                observe(x, theta_prev, theta_d_prev, c, obs)
+                mlp_act(net, obs, work, act)
+                demand = offset + gain * act[0]
+            w0 = wind[b, k]
+            w1 = wind[b, k + 1] if (interpolate and k + 1 < n) else w0
+            rec = advance(
+                x, mem, w0, w1, demand, False, c, cp, ct, dt, substeps, k1, k2, k3, k4, xs
+            )
+            if agent_step:
+                theta_prev, theta_d_prev = rec[0], rec[5]
+            _record(out, b, k, rec)
     return out
 
 
@@ -406,36 +531,40 @@ class WindTurbine(GridSystem):
     ``Out5`` = Omega, ``Out6`` = theta.
     """
 
-    def __init__(self, params: WTParams) -> None:
+    #: The ``torque_controller`` this loop runs.
+    TORQUE_CONTROLLER = "discon"
+
+    def __init__(self, params: WTParams, name: str = "wt-t") -> None:
         p = params
+        if p.torque_controller != self.TORQUE_CONTROLLER:
+            raise ValueError(
+                f"{name}: runs torque_controller={self.TORQUE_CONTROLLER!r}, got "
+                f"{p.torque_controller!r} (the torque agent runs in wt-ddpg / wt-ppo)"
+            )
         super().__init__(
-            [InputSignal("vin", p.v_min, p.v_max)], OUTPUTS, p.horizon, p.dt, name="wt-t"
+            [InputSignal("vin", p.v_min, p.v_max)], OUTPUTS, p.horizon, p.dt, name=name
         )
         self.params = p
         self._c = _param_array(p)
-        self._x0 = np.zeros(N_STATES)
-        self._x0[X_OM] = p.omega0
-        self._x0[X_XT] = p.x_t0
-        self._x0[X_TH] = self._x0[X_THF] = p.theta0
-        self._x0[X_WGF] = p.omega0 / p.gear_ratio
-        self._x0[X_I] = p.theta0 * (1.0 + p.theta0 / p.gs_theta)
+        self._x0, self._mem0 = initial_state(p)
 
-    def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+    def _args(self, u: NDArray[np.float64]) -> tuple[Any, ...]:
+        """The kernels' common leading arguments for the input array ``u``."""
         p = self.params
-        out = _simulate_batch(
-            np.ascontiguousarray(u[:, :, 0]),
-            self._x0,
-            self._c,
-            CP_COEFFS,
-            CT_COEFFS,
-            p.dt,
-            p.substeps,
+        wind = np.ascontiguousarray(u[:, :, 0])
+        return (
+            wind, self._x0, self._mem0, self._c, CP_COEFFS, CT_COEFFS, p.dt, p.substeps,
             p.interpolate_wind,
-        )
+        )  # fmt: skip
+
+    def _signals(self, out: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
         signals = dict(zip(OUTPUTS[:_N_BASE], out, strict=True))
         for alias, name in _ALIASES.items():
             signals[alias] = signals[name]
         return signals
+
+    def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        return self._signals(_simulate_batch(*self._args(u)))
 
     def simulate_wind(self, times: ArrayLike, speeds: ArrayLike) -> Trace:
         """Simulate one wind series ``speeds`` (m/s) given at ``times`` (s), linearly
@@ -448,15 +577,56 @@ class WindTurbine(GridSystem):
         return self.simulate(np.interp(self.times, t, v)[None, :, None])
 
 
+class WindTurbineDRL(WindTurbine):
+    """The WT loop under a trained torque agent (``wt-ddpg``, ``wt-ppo``): the agent, every
+    ``agent_ts`` on :func:`observe`'s observation, commands the generator torque (its action
+    box mapped by :func:`action_map`) through the torque rate limiter and saturation; the
+    pitch PI keeps its extra cap ``pitch_cap``; the outputs are those of :class:`WindTurbine`
+    (``region``: the DISCON law's region of the state, a diagnostic)."""
+
+    TORQUE_CONTROLLER = "agent"
+
+    def __init__(self, params: WTParams, agent_id: str) -> None:
+        super().__init__(params, name=agent_id)
+        self.agent, self.agent_info = load_agent(agent_id)
+        self._every = round(params.agent_ts / params.dt)
+        self._map = action_map(float(self.agent.low[0]), float(self.agent.high[0]))
+
+    def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        out = _simulate_batch_drl(*self._args(u), self.agent, self._every, *self._map)
+        return self._signals(out)
+
+
 # -- registration -------------------------------------------------------------------------
 
 
-def make_wt_t(**overrides: Any) -> Benchmark:
-    """The ``wt-t`` entry; ``overrides`` replace fields of :class:`WTParams`."""
-    p = replace_params(WTParams(), overrides, benchmark="wt-t")
-    system = WindTurbine(p)
+def drl_params() -> WTParams:
+    """The RL models' parameters: :class:`WTParams` with ``pitch_cap`` = :data:`DRL_PITCH_CAP`
+    and ``torque_controller = "agent"``."""
+    return WTParams(pitch_cap=DRL_PITCH_CAP, torque_controller="agent")
+
+
+_INPUT_TEXT = "input: wind speed vin in [8, 16] m/s, 9 pieces of 70 s over 630 s. "
+_SPECS_TEXT = (
+    "S1: filtered pitch theta <= 14.2 deg on [30, 630] (the RQ2 requirement; S1-rq2 = Breach "
+    "phi1 on Out6); WT1..WT4 are the Breach strings phi1..phi4 verbatim."
+)
+
+_CONTROLLERS = {
+    "t": "Simplified NREL 5 MW wind turbine (ARCH-COMP WT) under gain-scheduled pitch PI and "
+    "the DISCON torque law; ",
+    "ddpg": "Simplified NREL 5 MW wind turbine (ARCH-COMP WT) under the DDPG torque agent "
+    "(torque in [21, 47.4] kN m every 0.1 s) and the pitch PI capped at 0.24 rad; ",
+    "ppo": "Simplified NREL 5 MW wind turbine (ARCH-COMP WT) under the PPO torque agent "
+    "(torque in [21, 47.4] kN m every 0.1 s) and the pitch PI capped at 0.24 rad; ",
+}
+
+
+def _benchmark(id: str, system: WindTurbine) -> Benchmark:
+    """A WT entry: the RQ2 inputs and the specs shared by every controller."""
+    p = system.params
     return Benchmark(
-        id="wt-t",
+        id=id,
         system=system,
         inputs=InputSpec.uniform(system.inputs, PiecewiseConstant(p.n_cp)),
         spec_texts={
@@ -470,14 +640,29 @@ def make_wt_t(**overrides: Any) -> Benchmark:
             "WT3": "always_[30, 630](Out5[t] <= 14.3)",
             "WT4": "always_[30, 630](ev_[0,5](abs(Out6[t] - Out1[t]) <= 1.6))",
         },
-        description=(
-            "Simplified NREL 5 MW wind turbine (ARCH-COMP WT) under gain-scheduled pitch PI and "
-            "the DISCON torque law; input: wind speed vin in [8, 16] m/s, 9 pieces of 70 s over "
-            "630 s. S1: filtered pitch theta <= 14.2 deg on [30, 630] (the RQ2 requirement; "
-            "S1-rq2 = Breach phi1 on Out6); WT1..WT4 are the Breach strings phi1..phi4 verbatim."
-        ),
+        description=_CONTROLLERS[id.split("-")[1]] + _INPUT_TEXT + _SPECS_TEXT,
         params=p,
     )
 
 
+def make_wt_t(**overrides: Any) -> Benchmark:
+    """The ``wt-t`` entry; ``overrides`` replace fields of :class:`WTParams`."""
+    p = replace_params(WTParams(), overrides, benchmark="wt-t")
+    return _benchmark("wt-t", WindTurbine(p))
+
+
+def _drl_factory(agent_id: str) -> Any:
+    """The factory of the entry ``agent_id`` (:func:`drl_params`, overridable)."""
+
+    def make_wt_drl(**overrides: Any) -> Benchmark:
+        p = replace_params(drl_params(), overrides, benchmark=agent_id)
+        return _benchmark(agent_id, WindTurbineDRL(p, agent_id))
+
+    make_wt_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace WTParams fields."
+    return make_wt_drl
+
+
 register("wt-t", make_wt_t)
+for _agent in ("wt-ddpg", "wt-ppo"):
+    if _agent in available_agents():
+        register(_agent, _drl_factory(_agent))

@@ -28,6 +28,13 @@ Numerics and modelling choices (the reference card leaves these open):
   say whether that model runs multitasking (for SC it does, with a 5 s delay), so no delay is
   modelled here: ``h_ref`` reaches the controller as drawn.
 
+Hybrids (``wtk-hs``, ``wtk-hr0.1``, ``wtk-hr1``, ``wtk-ha``, RQ3, card §7; registered when
+both ``wtk-ddpg`` and ``wtk-td3`` ship): the two agents, not the PID, act every
+``controller_ts`` on the same observation; the applied inflow is DDPG's when ``|h_error| >
+0.1`` (``hs``, the falsification scripts' ``switch_error``), when a held ``N(0, 1)`` draw is
+positive (``hr``: 0.1 s or 1 s; a fresh sequence per simulation, as the artifact redraws the
+seed, derived from the input so that a simulation is reproducible), or the mean (``ha``).
+
 Requirements. Three versions of S1 disagree and are kept apart: ``S1`` is the paper's
 Table 2 (``|error| <= 0.2`` on [5, 6], [11, 12], [17, 18]); ``S1-rq2`` is the Breach script
 verbatim (``|h_error| < 1`` on [5, 5.9], ..., [23, 23.9]), the spec behind the paper's RQ2
@@ -52,7 +59,16 @@ from numpy.typing import NDArray
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
 from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
-from stlfalsify.systems.controllers.mlp import mlp_act
+from stlfalsify.systems.controllers.hybrid import (
+    HYBRID_VARIANTS,
+    SwitchRule,
+    blend,
+    check_switch_seed,
+    simulation_seeds,
+    switch_rule,
+    switch_weight,
+)
+from stlfalsify.systems.controllers.mlp import MLP, mlp_act
 from stlfalsify.systems.controllers.pid import STATE_SIZE, PIDParams, pid_step
 from stlfalsify.systems.registry import Benchmark, register, replace_params
 
@@ -97,6 +113,29 @@ class WTKParams:
         return PIDParams(p=self.kp, i=self.ki, d=self.kd, n=self.n_filter)
 
 
+@dataclass(frozen=True)
+class WTKHybridParams(WTKParams):
+    """Parameters of the hybrids (``wtk-hs``, ``wtk-hr0.1``, ``wtk-hr1``, ``wtk-ha``; card §7):
+    those of :class:`WTKParams` (the PID is unused) and the switch: ``switch_threshold`` (m,
+    ``switch_error``: DDPG acts when ``|h_error| > switch_threshold``; 0.1 in the falsification
+    scripts, 1 in the RQ1 / RQ3 evaluation script), ``switch_seed`` and
+    ``switch_per_simulation`` (the random rule draws a fresh switching sequence per simulation,
+    as the artifact's ``InitFcn`` does, derived from ``switch_seed`` and the input;
+    :func:`~stlfalsify.systems.controllers.hybrid.simulation_seeds`)."""
+
+    switch_threshold: float = 0.1  # m, switch_error of the scenario rule (BR, ST)
+    switch_seed: int = 0  # mixed with each simulation's input into its switch seed
+    switch_per_simulation: bool = True  # the artifact redraws the seed per simulation
+
+    def __post_init__(self) -> None:
+        check_switch_seed(self.switch_seed, "wtk hybrid")
+        super().__post_init__()
+
+
+#: The agents of every WTK hybrid (card §7): controller A (DDPG) and controller B (TD3).
+HYBRID_AGENTS = ("wtk-ddpg", "wtk-td3")
+
+
 # -- plant --------------------------------------------------------------------------------
 
 
@@ -126,6 +165,9 @@ def advance(h, v, duration, substeps, b_over_area, a_over_area):
 # -- closed loop --------------------------------------------------------------------------
 
 OUTPUTS = ("h", "h_error", "error", "V")
+#: Outputs of the hybrids: :data:`OUTPUTS` (``V`` the applied inflow) and ``controller``,
+#: DDPG's weight in it (1: DDPG acted, 0: TD3, 0.5: the average).
+HYBRID_OUTPUTS = (*OUTPUTS, "controller")
 
 
 @njit(cache=True, parallel=True)
@@ -181,6 +223,46 @@ def _simulate_batch_drl(h_ref, h0, b_a, a_a, net, ts, every, dt, substeps):
     return out
 
 
+@njit(cache=True, parallel=True)
+def _simulate_batch_hybrid(
+    h_ref, h0, b_a, a_a, net_a: MLP, net_b: MLP, ts, every, dt, substeps, rule: SwitchRule, seeds
+):
+    """Outputs ``(len(HYBRID_OUTPUTS), B, n)`` under a hybrid of the agents ``net_a`` (A) and
+    ``net_b`` (B), both acting every ``every`` grid steps on :func:`_simulate_batch_drl`'s
+    observation ``[I, e, H]`` (one integrator, card §7: the same observation feeds both).
+    The applied inflow is :func:`~stlfalsify.systems.controllers.hybrid.blend` of the two
+    actions with A's weight :func:`~stlfalsify.systems.controllers.hybrid.switch_weight`
+    under ``rule`` (the scenario rule reading ``|e|``), ``seeds`` (B,) the switch seeds."""
+    batch, n = h_ref.shape
+    out = np.empty((len(HYBRID_OUTPUTS), batch, n))
+    for b in prange(batch):
+        work = np.empty(2 * max(net_a.dims.max(), net_b.dims.max()))
+        obs = np.empty(3)
+        act = np.empty(1)
+        h, v, w, integral = h0, 0.0, 0.0, 0.0
+        for k in range(n):
+            e = h_ref[b, k] - h
+            if k % every == 0:
+                obs[0] = integral
+                obs[1] = e
+                obs[2] = h
+                mlp_act(net_a, obs, work, act)
+                v_a = act[0]
+                mlp_act(net_b, obs, work, act)
+                w = switch_weight(rule, seeds[b], k, abs(e))
+                v = blend(w, v_a, act[0])
+                integral += ts * e
+            out[0, b, k] = h
+            out[1, b, k] = e
+            out[2, b, k] = abs(e)
+            out[3, b, k] = v
+            out[4, b, k] = w
+            if k == n - 1:
+                break
+            h = advance(h, v, dt, substeps, b_a, a_a)
+    return out
+
+
 class WaterTank(GridSystem):
     """The ``wtk-t`` closed loop. Input ``h_ref`` (m); outputs (on the grid):
 
@@ -188,10 +270,12 @@ class WaterTank(GridSystem):
     (``|h_error|``, m) and ``V`` (PID output = inflow command, held between samples).
     """
 
-    def __init__(self, params: WTKParams) -> None:
+    def __init__(
+        self, params: WTKParams, outputs: tuple[str, ...] = OUTPUTS, name: str = "wtk-t"
+    ) -> None:
         p = params
         super().__init__(
-            [InputSignal("h_ref", p.h_ref_min, p.h_ref_max)], OUTPUTS, p.horizon, p.dt, name="wtk-t"
+            [InputSignal("h_ref", p.h_ref_min, p.h_ref_max)], outputs, p.horizon, p.dt, name=name
         )
         self.params = p
         self._pid = p.pid().as_array()
@@ -236,6 +320,46 @@ class WaterTankDRL(WaterTank):
             p.substeps,
         )
         return dict(zip(OUTPUTS, out, strict=True))
+
+
+class WaterTankHybrid(WaterTank):
+    """The WTK loop under a hybrid of its two agents (card §7; the PID is unused): DDPG
+    (``wtk-ddpg``, controller A) and TD3 (``wtk-td3``, B) both act every ``controller_ts``;
+    ``variant`` (a key of :data:`~stlfalsify.systems.controllers.hybrid.HYBRID_VARIANTS`)
+    picks the applied inflow:
+
+    * ``hs``: DDPG when ``|h_error| > switch_threshold`` (0.1 m), else TD3;
+    * ``hr0.1`` / ``hr1``: DDPG when an ``N(0, 1)`` draw held for 0.1 s / 1 s is positive,
+      a fresh sequence per simulation (``switch_per_simulation``);
+    * ``ha``: the mean of the two inflows.
+
+    Outputs :data:`HYBRID_OUTPUTS`.
+    """
+
+    def __init__(self, params: WTKHybridParams, variant: str) -> None:
+        super().__init__(params, HYBRID_OUTPUTS, f"wtk-{variant}")
+        self.variant = variant
+        self.rule = switch_rule(variant, params.dt, params.switch_threshold, inclusive=False)
+        self.agent_a, self.agent_a_info = load_agent(HYBRID_AGENTS[0])
+        self.agent_b, self.agent_b_info = load_agent(HYBRID_AGENTS[1])
+
+    def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        p = self.params
+        out = _simulate_batch_hybrid(
+            np.ascontiguousarray(u[:, :, 0]),
+            p.h0,
+            p.b_over_area,
+            p.a_over_area,
+            self.agent_a,
+            self.agent_b,
+            p.controller_ts,
+            self._every,
+            p.dt,
+            p.substeps,
+            self.rule,
+            simulation_seeds(u, p.switch_seed, p.switch_per_simulation),
+        )
+        return dict(zip(HYBRID_OUTPUTS, out, strict=True))
 
 
 # -- registration -------------------------------------------------------------------------
@@ -305,7 +429,31 @@ def _drl_factory(agent_id: str) -> Any:
     return make_wtk_drl
 
 
+def _hybrid_factory(variant: str) -> Any:
+    """The factory of the hybrid ``wtk-<variant>`` (:class:`WTKHybridParams`, overridable)."""
+    id = f"wtk-{variant}"
+
+    def make_wtk_hybrid(**overrides: Any) -> Benchmark:
+        p = replace_params(WTKHybridParams(), overrides, benchmark=id)
+        rule = {
+            "hs": f"DDPG when |h_error| > {p.switch_threshold:g}, else TD3",
+            "ha": "the mean of the two inflows",
+        }.get(variant, f"by the sign of an N(0,1) draw held {variant[2:]} s")
+        return _benchmark(
+            id,
+            WaterTankHybrid(p, variant),
+            f"Water tank (MathWorks watertank) under a hybrid of the DDPG and TD3 agents "
+            f"({rule}); " + _INPUT_TEXT,
+        )
+
+    make_wtk_hybrid.__doc__ = f"The ``{id}`` entry; ``overrides`` replace WTKHybridParams fields."
+    return make_wtk_hybrid
+
+
 register("wtk-t", make_wtk_t)
 for _agent in ("wtk-ddpg", "wtk-td3"):
     if _agent in available_agents():
         register(_agent, _drl_factory(_agent))
+if all(agent in available_agents() for agent in HYBRID_AGENTS):
+    for _variant in HYBRID_VARIANTS:
+        register(f"wtk-{_variant}", _hybrid_factory(_variant))
