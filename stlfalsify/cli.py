@@ -1,11 +1,12 @@
 """The ``stlfalsify`` command line: ``list`` the benchmarks, ``run`` falsification trials,
 ``train`` a DRL agent (needs the ``train`` extra), ``evaluate`` controllers as the paper's
-RQ1 does."""
+RQ1 does, run a ``campaign`` from a TOML config and ``report`` its results."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -117,6 +118,50 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", type=Path, default=Path("."), help="output folder (default: .)")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(handler=_cmd_evaluate)
+
+    ca = sub.add_parser(
+        "campaign",
+        help="run a falsification campaign from a TOML config (resumable)",
+        description=(
+            "Run every trial of the config's benchmarks x solvers x trials grid and append "
+            "each to OUT/results.jsonl as it ends; running the same command again skips the "
+            "finished trials. See docs/campaigns.md."
+        ),
+    )
+    ca.add_argument("config", type=Path, help="campaign config, e.g. benchmarks/configs/rq2.toml")
+    ca.add_argument(
+        "--workers", type=int, default=os.cpu_count() or 1,
+        help="local worker processes (default: the CPU count; 1 runs in this process)",
+    )  # fmt: skip
+    ca.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS",
+        help="run on a Dask distributed scheduler, e.g. tcp://host:8786 (dist extra)",
+    )  # fmt: skip
+    ca.add_argument(
+        "--dask-local", type=int, default=None, metavar="N",
+        help="run on a Dask LocalCluster of N worker processes (dist extra)",
+    )  # fmt: skip
+    ca.add_argument("--out", type=Path, default=None, help="output folder (default: the config's)")
+    ca.add_argument(
+        "--retry-errors", action="store_true", help="run again the stored trials that raised"
+    )
+    ca.add_argument("--dry-run", action="store_true", help="print the plan, run nothing")
+    ca.add_argument("--quiet", action="store_true", help="no progress bar")
+    ca.set_defaults(handler=_cmd_campaign)
+
+    rp = sub.add_parser(
+        "report",
+        help="tables (Markdown, CSV, LaTeX), ARCH-COMP CSV and trace plots of campaign results",
+        description=(
+            "Write table3.md/.csv/.tex (rows benchmarks, a FR / time / #sim group per solver, "
+            "best solver in bold), arch.csv and trace_<benchmark>.png (the falsifying trace, "
+            "re-simulated) for the results file RESULTS."
+        ),
+    )
+    rp.add_argument("results", type=Path, help="a campaign's results.jsonl")
+    rp.add_argument("--out", type=Path, default=None, help="output folder (default: RESULTS's)")
+    rp.add_argument("--no-plots", action="store_true", help="tables only")
+    rp.set_defaults(handler=_cmd_report)
     return p
 
 
@@ -229,6 +274,59 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
     paths = write_reports(result, args.out)
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from stlfalsify.campaign import all_records, execute, load_config, make_executor, prepare
+    from stlfalsify.report import markdown, table
+
+    config = load_config(args.config)
+    campaign = prepare(config, args.out, retry_errors=args.retry_errors)
+    plan = campaign.plan
+    print(
+        f"campaign {config.name}: {len(plan.benchmarks)} benchmark(s) x {len(config.solvers)} "
+        f"solver(s) x {config.trials} trial(s) = {len(plan.trials)} trials, budget "
+        f"{config.budget}, seed {config.seed}"
+    )
+    if plan.missing:
+        print(
+            f"skipped (skip_missing, not registered): {', '.join(plan.missing)}; running "
+            f"with {', '.join(plan.benchmarks) or 'no benchmark'}"
+        )
+    print(f"{campaign.n_done} already in {campaign.store.path}, {len(campaign.pending)} to run")
+    if args.dry_run:
+        for trial in campaign.pending:
+            print(f"  {trial.benchmark} {trial.spec} {trial.solver} trial {trial.trial}")
+        return 0
+    executor = make_executor(args.workers, args.scheduler, args.dask_local)
+    if campaign.pending:
+        print(f"running on {executor.description}", flush=True)
+    with _progress(len(campaign.pending), args.quiet) as advance:
+
+        def on_record(record: dict[str, Any]) -> None:
+            if record["error"] is not None:
+                print(
+                    f"{record['benchmark']} {record['spec']} {record['solver']} trial "
+                    f"{record['trial']} raised {record['error']}",
+                    file=sys.stderr,
+                )
+            advance(record["falsified"])
+
+        new = execute(campaign, executor, on_record)
+    records = all_records(campaign, new)
+    if records:
+        print(markdown(table(records, [s.name for s in config.solvers])), end="")
+    path = campaign.store.path
+    print(f"results in {path}; tables and plots: stlfalsify report {path}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from stlfalsify.report import write_report
+
+    paths = write_report(args.results, args.out, plots=not args.no_plots)
     print(f"wrote {', '.join(str(p) for p in paths)}")
     return 0
 
