@@ -78,3 +78,24 @@ def test_average_reward_stop_criterion_ends_training_early(tmp_path, monkeypatch
     monkeypatch.setitem(wtk.RECIPES, "wtk-td3", recipe)
     result = train("wtk-td3", out=tmp_path, progress=False, eval_episodes=1)
     assert result.episodes == 3 and result.steps < 5000
+
+
+def test_observation_scaling_is_exported_with_the_network(tmp_path, monkeypatch):
+    from stlfalsify.rl.envs import wtk
+
+    recipe = Recipe(system="wtk", algo="ddpg", steps=300, hyper=SMALL["ddpg"],
+                    policy=dict(net_arch=[8]), noise=("ou", 0.1),
+                    obs_offset=(0.0, 0.0, 10.0), obs_scale=(50.0, 10.0, 5.0))  # fmt: skip
+    monkeypatch.setitem(wtk.RECIPES, "wtk-ddpg", recipe)
+    result = train("wtk-ddpg", out=tmp_path, progress=False, eval_episodes=1)
+    net, _, check = read_agent(result.agent_path)
+    np.testing.assert_allclose(net.obs_mean, [0.0, 0.0, 10.0])
+    np.testing.assert_allclose(net.obs_inv_std, [1 / 50, 1 / 10, 1 / 5])
+    np.testing.assert_allclose(mlp_act_batch(net, check["obs"]), check["act"], atol=1e-5)
+    from stable_baselines3 import DDPG
+
+    model = DDPG.load(tmp_path / "model.zip")
+    scaled = (check["obs"] - [0.0, 0.0, 10.0]) / [50.0, 10.0, 5.0]
+    predicted, _ = model.predict(scaled.astype(np.float32), deterministic=True)
+    np.testing.assert_allclose(check["act"], predicted, atol=1e-3)
+    assert np.abs(check["obs"][:, 2]).max() > 1.0  # stored in raw units (heights in m)

@@ -51,6 +51,10 @@ class Recipe:
     ``StopTrainingCriteria = "AverageReward"``: training ends early once the mean reward of
     the last ``stop_window`` training episodes (MATLAB's ``ScoreAveragingWindowLength``)
     reaches it (``None``: train all ``steps``);
+    ``obs_offset``, ``obs_scale``: a fixed affine observation scaling ``(o - offset) / scale``
+    in front of the networks (exported with them; ``None``: raw observations, MATLAB's
+    ``Normalization = "none"``) — for agents whose training diverges without MATLAB's
+    gradient clipping on raw observations of very different magnitudes;
     ``note``: what was carried over and what was chosen.
     """
 
@@ -63,6 +67,8 @@ class Recipe:
     env_options: dict[str, Any] = field(default_factory=dict)
     stop_reward: float | None = None
     stop_window: int = 20
+    obs_offset: tuple[float, ...] | None = None
+    obs_scale: tuple[float, ...] | None = None
     note: str = ""
 
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import stable_baselines3
 import torch
@@ -96,6 +97,33 @@ def _action_noise(recipe: Recipe, n_act: int, dt: float) -> Any:
     if kind == "ou":
         return OrnsteinUhlenbeckActionNoise(mean=np.zeros(n_act), sigma=sigmas, dt=dt)
     return NormalActionNoise(mean=np.zeros(n_act), sigma=sigmas)
+
+
+class ScaledObservation(gym.ObservationWrapper):
+    """``(o - offset) / scale`` per observation element (a recipe's fixed scaling)."""
+
+    def __init__(self, env: gym.Env, offset: Any, scale: Any) -> None:
+        super().__init__(env)
+        self.offset = np.asarray(offset, dtype=np.float64)
+        self.scale = np.asarray(scale, dtype=np.float64)
+        shape = env.observation_space.shape
+        if self.offset.shape != shape or self.scale.shape != shape or np.any(self.scale <= 0):
+            raise ValueError(f"obs_offset / obs_scale must have shape {shape}, scale > 0")
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32)
+
+    def observation(self, observation: Any) -> Any:
+        return ((np.asarray(observation, np.float64) - self.offset) / self.scale).astype(np.float32)
+
+
+def make_training_env(recipe: Recipe) -> gym.Env:
+    """The recipe's environment, with its observation scaling when it has one."""
+    env = make_env(recipe.system, **recipe.env_options)
+    if recipe.obs_offset is None and recipe.obs_scale is None:
+        return env
+    n = env.observation_space.shape[0]
+    offset = np.zeros(n) if recipe.obs_offset is None else recipe.obs_offset
+    scale = np.ones(n) if recipe.obs_scale is None else recipe.obs_scale
+    return ScaledObservation(env, offset, scale)
 
 
 def _latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
@@ -270,7 +298,7 @@ def train(
     torch.set_num_threads(1)
     latest = _latest_checkpoint(ckpt_dir)
     env = Monitor(
-        make_env(recipe.system, **recipe.env_options),
+        make_training_env(recipe),
         str(out / "train"),
         override_existing=latest is None,
     )
@@ -308,11 +336,15 @@ def train(
     model.save(out / "model.zip")
     env.close()
     episodes = _write_reward_log(out / "train.monitor.csv", out)
-    eval_env = make_env(recipe.system, **recipe.env_options)
+    eval_env = make_training_env(recipe)
     final_reward = evaluate_policy_reward(model, eval_env, eval_episodes, seed=10_000 + seed)
-    table = getattr(eval_env, "action_table", None)
+    table = getattr(eval_env.unwrapped, "action_table", None)
     net = policy_to_mlp(model, table)
-    obs = check_observations(model, eval_env, seed=seed)
+    obs = check_observations(model, eval_env, seed=seed)  # in the networks' (scaled) units
+    raw_obs = obs
+    if isinstance(eval_env, ScaledObservation):
+        net = net._replace(obs_mean=eval_env.offset, obs_inv_std=1.0 / eval_env.scale)
+        raw_obs = obs * eval_env.scale + eval_env.offset
     metadata = {
         "id": agent_id,
         "algorithm": recipe.algo,
@@ -346,7 +378,7 @@ def train(
     }
     targets = [out / agent_id] + ([WEIGHTS_DIR / agent_id] if install else [])
     for target in targets:
-        path = save_agent(target, net, metadata, obs, torch_actions(model, obs, table))
+        path = save_agent(target, net, metadata, raw_obs, torch_actions(model, obs, table))
     log.write_text(json.dumps(metadata, indent=2) + "\n")
     return TrainingResult(
         agent_path=path,

@@ -49,6 +49,13 @@ from stlfalsify.rl.recipes import Recipe
 from stlfalsify.systems.base import time_grid
 from stlfalsify.systems.cstr import CSTRParams, advance, measure, observe, regulate
 
+#: Fixed observation scaling of the continuous agents, ``(o - offset) / scale``: T_hat
+#: (300-380 K), CA_hat (0-10), dist_hat (0-0.5), r (2-8.57), CA_i (10), T_i (298.15 K),
+#: r - RC (about +-5). Without it, DDPG on the raw observations (T_hat ~ 340 next to
+#: dist_hat ~ 0.25) diverged to NaN weights within 30k steps: SB3's DDPG/TD3 have no
+#: gradient clipping (MATLAB's threshold 1).
+OBS_OFFSET = (340.0, 5.0, 0.25, 5.0, 10.0, 298.15, 0.0)
+OBS_SCALE = (40.0, 5.0, 0.25, 3.0, 1.0, 1.0, 2.0)
 #: Action bounds (K): continuous box, and the discrete set's upper end.
 TC_LOW, TC_HIGH, TC_HIGH_DISCRETE = 300.0, 500.0, 330.0
 
@@ -179,6 +186,8 @@ RECIPES: dict[str, Recipe] = {
             activation="relu", net_arch=dict(pi=[64, 32], qf=[64, 32, 16]), weight_decay=1e-4
         ),
         noise=("ou", 0.05),
+        obs_offset=OBS_OFFSET,
+        obs_scale=OBS_SCALE,
         note=(
             "card: actor 7-FC64-ReLU-FC32-ReLU-FC1-tanh-(x100+400), critic s-FC64-FC32 (+ a-FC32),"
             " add, FC16, FC1; lr 1e-4 / 1e-3, grad-clip 1, L2 1e-4 both, tau 1e-3, gamma 0.99 (MW "
@@ -210,6 +219,8 @@ RECIPES: dict[str, Recipe] = {
             activation="relu", net_arch=dict(pi=[64, 32], qf=[64, 32, 16]), weight_decay=1e-5
         ),
         noise=("normal", 0.05),
+        obs_offset=OBS_OFFSET,
+        obs_scale=OBS_SCALE,
         note=(
             "card: actor as DDPG, two critics s-FC64-FC32 (+ a-FC64-FC32), add, FC16, FC1; Adam lr"
             " 1e-4 both, grad-clip 1, L2 1e-5 / 2e-4, gamma 0.95, tau 0.005, PolicyUpdateFrequency"
