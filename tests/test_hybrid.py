@@ -1,12 +1,12 @@
-"""RQ3 hybrids: the switching rules on hand-made signals, and the ACC, CSTR and WTK hybrid loops
-against their two controllers (random networks stand in for the agents that do not ship)."""
+"""RQ3 hybrids: the switching rules on hand-made signals, and the ACC, CSTR, WTK and AFC hybrid
+loops against their two controllers (random networks stand in for the agents that do not ship)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from stlfalsify.systems import acc, agents, cstr, wtk
+from stlfalsify.systems import acc, afc, agents, cstr, wtk
 from stlfalsify.systems.controllers import hybrid
 from stlfalsify.systems.controllers.hybrid import (
     AVERAGE,
@@ -453,3 +453,180 @@ def test_hybrids_register_only_with_their_agents():
         ids = {f"{system}-{v}" for v in HYBRID_VARIANTS}
         registered = ids & set(list_benchmarks())
         assert registered == (ids if required <= shipped else set())
+
+
+# -- AFC ----------------------------------------------------------------------------------
+
+
+def afc_net(rng):
+    """A random 6-observation fuel policy on [0.35, 0.55] g/s, around the steady fuel (card §4),
+    so that mu crosses the scenario threshold both ways."""
+    mean = [105.0, 35.0, 7.0, 14.7, 14.7, 14.7]
+    inv_std = [0.1, 0.05, 1.0, 2.0, 1.0, 2.0]
+    return random_net(rng, 6, 0.35, 0.55, mean=mean, inv_std=inv_std, hidden=(16, 8))
+
+
+@pytest.fixture(scope="module")
+def afc_setup():
+    p = afc.AFCHybridParams()
+    rng = np.random.default_rng(6)
+    n = 121  # 12 s: the PI closes the loop at 10 s
+    pedal = np.repeat(rng.uniform(8.8, 61.1, (3, 4)), 30, axis=1)
+    speed = np.repeat(rng.uniform(900, 1100, (3, 4)), 30, axis=1)
+    pedal, speed = (np.concatenate([x, x[:, -1:]], axis=1) for x in (pedal, speed))
+    assert pedal.shape[1] == n
+    return p, afc_net(rng), pedal, speed
+
+
+def afc_rule(p, variant, threshold=None):
+    """The AFC hybrid's rule of ``variant``: ticks of ``controller_ts``, ``-mu^- > -threshold``."""
+    threshold = p.switch_threshold if threshold is None else threshold
+    return switch_rule(variant, p.controller_ts, -threshold, False)
+
+
+def afc_hybrid(setup, rule, seeds=None, rows=slice(None)):
+    p, net, pedal, speed = setup
+    pedal, speed = pedal[rows], speed[rows]
+    seeds = seeds_for(pedal) if seeds is None else seeds
+    return afc._simulate_batch_hybrid(
+        pedal, speed, afc.plant_array(p), afc.controller_array(p), net, p.ticks_per_sample,
+        p.ticks_per_agent_sample, p.substeps, rule, seeds,
+    )  # fmt: skip
+
+
+def test_afc_hybrid_always_one_controller_is_that_loop(afc_setup):
+    p, net, pedal, speed = afc_setup
+    plant, ctrl = afc.plant_array(p), afc.controller_array(p)
+    pi_only = afc_hybrid(afc_setup, afc_rule(p, "hs", -ALWAYS_A))  # -mu^- > -1e9: always
+    reference = afc._simulate_batch(pedal, speed, plant, ctrl, p.ticks_per_sample, p.substeps)
+    np.testing.assert_array_equal(pi_only[:-1], reference)
+    np.testing.assert_array_equal(pi_only[-1], 1.0)
+    ddpg_only = afc_hybrid(afc_setup, afc_rule(p, "hs", -NEVER_A))
+    drl = afc._simulate_batch_drl(
+        pedal, speed, plant, ctrl, net, p.ticks_per_sample, p.ticks_per_agent_sample, p.substeps
+    )
+    np.testing.assert_array_equal(ddpg_only[:-1], drl)
+    np.testing.assert_array_equal(ddpg_only[-1], 0.0)
+    assert np.abs(reference[8] - drl[8]).max() > 0.05  # the two controllers disagree
+
+
+def replay_afc(setup, variant, b, seed=0):
+    """Simulation ``b`` of the hybrid ``variant`` tick by tick from the shared plant and
+    controller functions, the card's rule written out: the PI's fuel while ``mu^- < 0.12``
+    (``hs``), when the draw held over the period (0.1 s or 1 s, ``tick // hold``) is
+    positive (``hr``), the mean (``ha``). Returns the grid outputs and both controllers' fuel
+    at the grid samples."""
+    p, net, pedal, speed = setup
+    plant, ctrl = afc.plant_array(p), afc.controller_array(p)
+    ticks, every, ts = p.ticks_per_sample, p.ticks_per_agent_sample, p.controller_ts
+    n = pedal.shape[1]
+    hold = {"hr0.1": 10, "hr1": 100}.get(variant, 0)
+    h = ts / p.substeps
+    size = (n - 1) * ticks * p.substeps + 1
+    hist, hleft = np.empty(size), np.empty(size)
+    state, z, obs = np.empty(afc.N_STATE), np.empty(afc.N_CTRL), np.empty(afc.N_OBS)
+    afc.initial_state(state, z, speed[b, 0], plant, ctrl, h)
+    out = np.empty((len(afc.OUTPUTS), 1, n))
+    fuel_pi, fuel_rl = np.empty(n * ticks), np.empty(n * ticks)
+    for tick in range((n - 1) * ticks + 1):
+        k = tick // ticks
+        if tick % every == 0:
+            afc.observe(state, z, speed[b, k], tick * ts, plant, obs)
+            rl = float(np.clip(mlp_act_batch(net, obs[None, :6])[0, 0], 0.13, 1.66))
+        fuel_pi[tick], fuel_rl[tick] = z[afc.Z_FCMD], rl  # fuel_inj_tol = 1
+        if variant == "ha":
+            fuel = (fuel_pi[tick] + rl) / 2
+        elif variant == "hs":
+            fuel = fuel_pi[tick] if state[afc.S_MUPREV] < 0.12 else rl
+        else:
+            fuel = fuel_pi[tick] if hybrid.counter_normal(np.uint64(seed), tick // hold) > 0 else rl
+        afc.set_fuel(state, hist, fuel)
+        if tick % ticks == 0:
+            afc._write_outputs(out, 0, k, state, z, hist, fuel, plant)
+        if tick < (n - 1) * ticks:
+            afc.advance(
+                state, z, hist, hleft, pedal[b, k], speed[b, k], fuel, False, 1, tick,
+                p.substeps, plant, ctrl,
+            )  # fmt: skip
+    return out[:, 0], fuel_pi[::ticks], fuel_rl[::ticks]
+
+
+@pytest.mark.parametrize("variant", ["ha", "hs", "hr0.1", "hr1"])
+def test_afc_hybrid_applies_the_cards_rule_at_every_tick(afc_setup, variant):
+    p = afc_setup[0]
+    out = afc_hybrid(afc_setup, afc_rule(p, variant), rows=slice(0, 1))[:, 0]
+    ref, fuel_pi, fuel_rl = replay_afc(afc_setup, variant, 0)
+    np.testing.assert_allclose(out[:-1], ref, rtol=1e-12, atol=1e-12)
+    w = out[-1]
+    fuel = out[8]
+    if variant == "ha":
+        assert np.abs(fuel_pi - fuel_rl).max() > 0.05
+        np.testing.assert_array_equal(w, 0.5)
+        np.testing.assert_allclose(fuel, (fuel_pi + fuel_rl) / 2, rtol=1e-12)
+    else:
+        assert set(w) == {0.0, 1.0}
+        np.testing.assert_allclose(fuel, np.where(w == 1, fuel_pi, fuel_rl), rtol=1e-12)
+
+
+def test_afc_scenario_rule_reads_the_delayed_mu(afc_setup):
+    p = afc_setup[0]
+    out = afc_hybrid(afc_setup, afc_rule(p, "hs"))
+    w, mu = out[-1], out[1]
+    assert w[:, 0].tolist() == [1.0] * 3  # mu^- = 0 at t = 0 (Memory IC)
+    assert (w == 0).any() and (mu > 0.12).any()
+    # mu^- is mu one tick (10 ms) before the grid sample: far from 0.12, mu decides
+    clear = np.abs(mu - 0.12) > 0.02
+    np.testing.assert_array_equal(w[clear], (mu[clear] < 0.12).astype(float))
+
+
+def test_afc_random_switch_is_a_fixed_sequence_with_its_hold(afc_setup):
+    p = afc_setup[0]
+    for variant, hold in (("hr0.1", 1), ("hr1", 10)):  # grid samples per draw
+        out = afc_hybrid(afc_setup, afc_rule(p, variant))
+        w = out[-1]
+        draws = [hybrid.counter_normal(np.uint64(0), k // hold) > 0 for k in range(w.shape[1])]
+        np.testing.assert_array_equal(w, np.tile(np.array(draws, float), (3, 1)))  # seed 0
+        np.testing.assert_array_equal(afc_hybrid(afc_setup, afc_rule(p, variant)), out)
+    blocks = w[0, :120].reshape(12, 10)
+    assert len(set(blocks[:, 0])) == 2
+    other = afc_hybrid(afc_setup, afc_rule(p, "hr1"), np.full(3, 1, np.uint64))
+    assert not np.array_equal(other[-1], w)
+    fresh = afc_hybrid(afc_setup, afc_rule(p, "hr1"), seeds_for(afc_setup[2], 0, True))
+    assert len({tuple(row) for row in fresh[-1]}) == 3  # switch_per_simulation
+
+
+def test_afc_hybrid_params_and_entries(tmp_path, monkeypatch):
+    p = afc.AFCHybridParams()
+    assert p.switch_threshold == 0.12 and p.switch_seed == 0 and not p.switch_per_simulation
+    assert afc.HYBRID_AGENT == "afc-ddpg"
+    with pytest.raises(ValueError, match="switch_seed"):
+        afc.AFCHybridParams(switch_seed=-1)
+    rng = np.random.default_rng(7)
+    net = afc_net(rng)
+    obs = rng.normal(size=(2, 6))
+    agents.save_agent(tmp_path / "afc-ddpg", net, {}, obs, mlp_act_batch(net, obs))
+    monkeypatch.setattr(agents, "WEIGHTS_DIR", tmp_path)
+    reference = afc.make_afc_t()
+    for variant in HYBRID_VARIANTS:
+        bench = afc._hybrid_factory(variant)()
+        assert bench.id == f"afc-{variant}" and bench.system.name == bench.id
+        assert bench.spec_texts == reference.spec_texts
+        assert bench.inputs.names == reference.inputs.names
+        assert bench.system.horizon == reference.system.horizon
+        assert bench.system.outputs == (*reference.system.outputs, "controller")
+        assert bench.system.rule == afc_rule(p, variant)  # held in ticks, A while mu^- < 0.12
+        bench = afc._hybrid_factory(variant)(horizon=3.0)
+        lo, hi = bench.inputs.bounds.T
+        theta = lo + rng.uniform(size=(2, bench.inputs.dim)) * (hi - lo)
+        u = bench.inputs.signals(theta, bench.system.times)
+        tr, again = bench.system.simulate(u), bench.system.simulate(u[::-1])
+        for name in bench.system.outputs:
+            np.testing.assert_array_equal(tr[name], again[name][::-1])  # same u, same trace
+    with pytest.raises(ValueError, match="multiple"):
+        afc._hybrid_factory("hr0.1")(controller_ts=0.03, dt=0.09, agent_ts=0.09)
+
+
+def test_afc_hybrids_register_only_with_their_agent():
+    ids = {f"afc-{v}" for v in HYBRID_VARIANTS}
+    shipped = afc.HYBRID_AGENT in agents.available_agents()
+    assert ids & set(list_benchmarks()) == (ids if shipped else set())

@@ -66,6 +66,15 @@ compiled functions :func:`initial_state`, :func:`plant_tick`, :func:`controller_
 :func:`advance`, :func:`set_fuel`, :func:`observe`, shared by both closed loops and the
 gymnasium environment :mod:`stlfalsify.rl.envs.afc`.
 
+Hybrids (``afc-hs``, ``afc-hr0.1``, ``afc-hr1``, ``afc-ha``, RQ3, card §7; registered when
+``afc-ddpg`` ships): the traditional controller (A) ticks every 10 ms as always and the DDPG
+agent (B, six observations) acts every ``agent_ts``; at every controller tick the plant fuel
+is the traditional ``fuel_inj_tol F_cmd`` when ``mu^- < 0.12`` (``hs``, ``switch_mu``), when a
+draw held for 0.1 s or 1 s is positive (``hr``: the same sequence in every simulation, as
+with the artifact's fixed seed 0), or the mean of the two (``ha``); the agent's saturated
+action bypasses the injector tolerance as in the DRL loops
+(:mod:`~stlfalsify.systems.controllers.hybrid`).
+
 Requirements. ``mu = |AF - AFref| / AFref``. ``S1``-``S4`` are the paper's Table 2 on
 [0, 30] (the horizon): ``S2`` (``mu == 0``) is a metric, ``S3``'s inner window is truncated at
 the horizon (the monitor's default); ``S5`` is undefined for AFC. ``S1-rq2`` is the artifact's
@@ -85,7 +94,16 @@ from numpy.typing import NDArray
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
 from stlfalsify.systems.agents import available_agents, load_agent
 from stlfalsify.systems.base import GridSystem
-from stlfalsify.systems.controllers.mlp import mlp_act
+from stlfalsify.systems.controllers.hybrid import (
+    HYBRID_VARIANTS,
+    SwitchRule,
+    blend,
+    check_switch_seed,
+    simulation_seeds,
+    switch_rule,
+    switch_weight,
+)
+from stlfalsify.systems.controllers.mlp import MLP, mlp_act
 from stlfalsify.systems.registry import Benchmark, register, replace_params
 
 
@@ -177,6 +195,28 @@ class AFCParams:
         return round(self.agent_ts / self.controller_ts)
 
 
+@dataclass(frozen=True)
+class AFCHybridParams(AFCParams):
+    """Parameters of the hybrids (``afc-hs``, ``afc-hr0.1``, ``afc-hr1``, ``afc-ha``; card §7):
+    those of :class:`AFCParams` and the switch: ``switch_threshold`` (``switch_mu``: the
+    traditional controller acts while ``mu^- < switch_threshold``), ``switch_seed`` and
+    ``switch_per_simulation`` (the random rule's seed, the same switching sequence in every
+    simulation unless ``switch_per_simulation``;
+    :func:`~stlfalsify.systems.controllers.hybrid.simulation_seeds`)."""
+
+    switch_threshold: float = 0.12  # switch_mu of the scenario rule
+    switch_seed: int = 0  # the Uniform Random Number block's seed
+    switch_per_simulation: bool = False  # the artifact's seed is fixed (card §7, §10.7)
+
+    def __post_init__(self) -> None:
+        check_switch_seed(self.switch_seed, "afc hybrid")
+        super().__post_init__()
+
+
+#: The agent of every AFC hybrid (card §7: DDPG, six observations).
+HYBRID_AGENT = "afc-ddpg"
+
+
 # -- lookup tables (rows: N in rpm, columns: air charge c in g) --------------------------
 
 _WW_N = np.array([1000.0, 1500.0, 2000.0, 2500.0, 3000.0])
@@ -263,6 +303,10 @@ _CTRL_FIELDS = (
 _KP, _KI, _F0, _FMIN, _FMAX, _AFR, _AFRP, _TNORM, _PON, _POFF, _TS = range(len(_CTRL_FIELDS))
 
 OUTPUTS = ("AF", "mu", "AFref", "AF_cyl", "pm", "theta", "maf", "mc", "fuel", "mode")
+#: Outputs of the hybrids: :data:`OUTPUTS` (``fuel`` the applied fuel) and ``controller``, the
+#: traditional controller's weight in it at the grid sample's tick (1: the traditional
+#: controller acted, 0: DDPG, 0.5: the average).
+HYBRID_OUTPUTS = (*OUTPUTS, "controller")
 
 
 def _array(p: AFCParams, names: tuple[str, ...]) -> NDArray[np.float64]:
@@ -704,6 +748,71 @@ def _simulate_batch_drl(pa_in, es_in, plant, ctrl, net, ticks, every, substeps):
     return out
 
 
+@njit(cache=True, parallel=True, error_model="numpy")
+def _simulate_batch_hybrid(
+    pa_in, es_in, plant, ctrl, net: MLP, ticks, every, substeps, rule: SwitchRule, seeds
+):
+    """Outputs ``(len(HYBRID_OUTPUTS), B, n)`` under a hybrid of the traditional controller
+    (A) and the agent ``net`` (B), card §7.
+
+    The controller ticks in the background as in :func:`_simulate_batch_drl`, whose agent
+    branch this is (the agent acts every ``every`` ticks on :func:`observe`'s first
+    ``net.dims[0]`` entries, its action saturated to ``[fuel_min, fuel_max]`` and held). At
+    every controller tick the plant fuel until the next tick is
+    :func:`~stlfalsify.systems.controllers.hybrid.blend` of ``fuel_inj_tol F_cmd`` (the
+    last tick's command) and the agent's action, with A's weight
+    :func:`~stlfalsify.systems.controllers.hybrid.switch_weight` under ``rule`` at counter
+    ``tick`` (a random ``rule.hold`` counts ticks) on the signal ``-mu^-`` (the scenario
+    rule, ``rule.threshold = -switch_mu``: A while ``mu^- < switch_mu``); ``seeds`` (B,) are
+    the switch seeds."""
+    batch, n = pa_in.shape
+    out = np.empty((len(HYBRID_OUTPUTS), batch, n))
+    ts = ctrl[_TS]
+    h = ts / substeps
+    n_hist = (n - 1) * ticks * substeps + 1
+    for b in prange(batch):
+        hist = np.empty(n_hist)
+        hleft = np.empty(n_hist)
+        state = np.empty(N_STATE)
+        z = np.empty(N_CTRL)
+        work = np.empty(2 * net.dims.max())
+        obs = np.empty(N_OBS)
+        act = np.empty(1)
+        initial_state(state, z, es_in[b, 0], plant, ctrl, h)
+        fuel_rl = 0.0
+        for k in range(n):
+            for j in range(ticks):
+                tick = k * ticks + j
+                if tick % every == 0:
+                    observe(state, z, es_in[b, k], tick * ts, plant, obs)
+                    mlp_act(net, obs, work, act)
+                    fuel_rl = min(max(act[0], ctrl[_FMIN]), ctrl[_FMAX])
+                w = switch_weight(rule, seeds[b], tick, -state[S_MUPREV])
+                fuel = blend(w, plant[_FINJ] * z[Z_FCMD], fuel_rl)
+                set_fuel(state, hist, fuel)
+                if j == 0:
+                    _write_outputs(out, b, k, state, z, hist, fuel, plant)
+                    out[len(OUTPUTS), b, k] = w
+                    if k == n - 1:
+                        break
+                advance(
+                    state,
+                    z,
+                    hist,
+                    hleft,
+                    pa_in[b, k],
+                    es_in[b, k],
+                    fuel,
+                    False,
+                    1,
+                    tick,
+                    substeps,
+                    plant,
+                    ctrl,
+                )
+    return out
+
+
 class AbstractFuelControl(GridSystem):
     """The ``afc-t`` closed loop. Inputs ``Pedal_Angle`` (deg), ``Engine_Speed`` (rpm).
 
@@ -714,17 +823,19 @@ class AbstractFuelControl(GridSystem):
     (1 = feed-forward only, 0 = with PI).
     """
 
-    def __init__(self, params: AFCParams) -> None:
+    def __init__(
+        self, params: AFCParams, outputs: tuple[str, ...] = OUTPUTS, name: str = "afc-t"
+    ) -> None:
         p = params
         super().__init__(
             [
                 InputSignal("Pedal_Angle", p.pedal_min, p.pedal_max),
                 InputSignal("Engine_Speed", p.speed_min, p.speed_max),
             ],
-            OUTPUTS,
+            outputs,
             p.horizon,
             p.dt,
-            name="afc-t",
+            name=name,
         )
         self.params = p
         self._plant = plant_array(p)
@@ -742,6 +853,18 @@ class AbstractFuelControl(GridSystem):
         return dict(zip(OUTPUTS, out, strict=True))
 
 
+def _load_fuel_agent(agent_id: str) -> tuple[MLP, dict[str, Any]]:
+    """The shipped agent ``agent_id`` and its metadata; raises ``ValueError`` unless it maps at
+    most :data:`N_OBS` observations to one action (the fuel command)."""
+    agent, info = load_agent(agent_id)
+    if not (1 <= agent.n_obs <= N_OBS and agent.n_act == 1):
+        raise ValueError(
+            f"{agent_id}: the agent must map at most {N_OBS} observations to one action, "
+            f"got {agent.n_obs} -> {agent.n_act}"
+        )
+    return agent, info
+
+
 class AbstractFuelControlDRL(AbstractFuelControl):
     """The AFC loop under a trained agent (``afc-ddpg``, ``afc-ppo``, ``afc-a2c``): every
     ``agent_ts`` the agent's action, saturated to ``[fuel_min, fuel_max]`` g/s, is the fuel
@@ -750,14 +873,8 @@ class AbstractFuelControlDRL(AbstractFuelControl):
     those of the traditional controller running in the background)."""
 
     def __init__(self, params: AFCParams, agent_id: str) -> None:
-        super().__init__(params)
-        self.name = agent_id
-        self.agent, self.agent_info = load_agent(agent_id)
-        if not (1 <= self.agent.n_obs <= N_OBS and self.agent.n_act == 1):
-            raise ValueError(
-                f"{agent_id}: the agent must map at most {N_OBS} observations to one action, "
-                f"got {self.agent.n_obs} -> {self.agent.n_act}"
-            )
+        super().__init__(params, name=agent_id)
+        self.agent, self.agent_info = _load_fuel_agent(agent_id)
 
     def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
         p = self.params
@@ -772,6 +889,45 @@ class AbstractFuelControlDRL(AbstractFuelControl):
             p.substeps,
         )
         return dict(zip(OUTPUTS, out, strict=True))
+
+
+class AbstractFuelControlHybrid(AbstractFuelControl):
+    """The AFC loop under a hybrid (card §7) of the traditional controller (ticking every
+    ``controller_ts`` as in :class:`AbstractFuelControl`) and the DDPG agent ``afc-ddpg``
+    (every ``agent_ts``, saturated to ``[fuel_min, fuel_max]``); ``variant`` (a key of
+    :data:`~stlfalsify.systems.controllers.hybrid.HYBRID_VARIANTS`) picks the plant fuel at
+    every controller tick:
+
+    * ``hs``: the traditional fuel while ``mu^- < switch_threshold`` (0.12), else DDPG's;
+    * ``hr0.1`` / ``hr1``: the traditional fuel when a draw held for 0.1 s / 1 s is positive;
+    * ``ha``: the mean of the two.
+
+    Outputs :data:`HYBRID_OUTPUTS` (``AFref`` and ``mode`` the traditional controller's).
+    """
+
+    def __init__(self, params: AFCHybridParams, variant: str) -> None:
+        super().__init__(params, HYBRID_OUTPUTS, f"afc-{variant}")
+        self.variant = variant
+        self.rule = switch_rule(
+            variant, params.controller_ts, -params.switch_threshold, inclusive=False
+        )
+        self.agent, self.agent_info = _load_fuel_agent(HYBRID_AGENT)
+
+    def _simulate(self, u: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        p = self.params
+        out = _simulate_batch_hybrid(
+            np.ascontiguousarray(u[:, :, 0]),
+            np.ascontiguousarray(u[:, :, 1]),
+            self._plant,
+            self._ctrl,
+            self.agent,
+            p.ticks_per_sample,
+            p.ticks_per_agent_sample,
+            p.substeps,
+            self.rule,
+            simulation_seeds(u, p.switch_seed, p.switch_per_simulation),
+        )
+        return dict(zip(HYBRID_OUTPUTS, out, strict=True))
 
 
 # -- registration -------------------------------------------------------------------------
@@ -832,7 +988,30 @@ def _drl_factory(agent_id: str) -> Any:
     return make_afc_drl
 
 
+def _hybrid_factory(variant: str) -> Any:
+    """The factory of the hybrid ``afc-<variant>`` (:class:`AFCHybridParams`, overridable)."""
+    id = f"afc-{variant}"
+
+    def make_afc_hybrid(**overrides: Any) -> Benchmark:
+        p = replace_params(AFCHybridParams(), overrides, benchmark=id)
+        rule = {
+            "hs": f"the PI while mu^- < {p.switch_threshold:g}, else DDPG",
+            "ha": "the mean of the PI's and DDPG's fuel",
+        }.get(variant, f"the PI or DDPG by the sign of a random draw held {variant[2:]} s")
+        return _benchmark(
+            id,
+            AbstractFuelControlHybrid(p, variant),
+            f"a hybrid of the PI + feed-forward controller and the DDPG agent ({rule})",
+        )
+
+    make_afc_hybrid.__doc__ = f"The ``{id}`` entry; ``overrides`` replace AFCHybridParams fields."
+    return make_afc_hybrid
+
+
 register("afc-t", make_afc_t)
 for _agent in AGENT_OBSERVATIONS:
     if _agent in available_agents():
         register(_agent, _drl_factory(_agent))
+if HYBRID_AGENT in available_agents():
+    for _variant in HYBRID_VARIANTS:
+        register(f"afc-{_variant}", _hybrid_factory(_variant))
