@@ -119,8 +119,9 @@ def test_evaluate_wtk_matches_the_test_suites_finding():
 
 
 def test_unavailable_controller_is_an_error_listing_the_ids():
-    with pytest.raises(UnavailableControllerError, match="wtk-ddpg.*available for wtk: wtk-t"):
-        evaluate("wtk", ["t", "ddpg"], n=2)
+    # the paper has no SAC agent for WTK, so wtk-sac never ships
+    with pytest.raises(UnavailableControllerError, match="wtk-sac.*available for wtk: .*wtk-t"):
+        evaluate("wtk", ["t", "sac"], n=2)
 
 
 # -- CLI --------------------------------------------------------------------------------------
@@ -158,9 +159,9 @@ def test_cli_writes_the_three_files(tmp_path, capsys, monkeypatch):
 
 def test_cli_errors(tmp_path, capsys):
     out = ["--out", str(tmp_path), "--quiet"]
-    assert main(["evaluate", "wtk", "--controllers", "ddpg", *out]) == 2
+    assert main(["evaluate", "wtk", "--controllers", "sac", *out]) == 2
     err = capsys.readouterr().err
-    assert "no benchmark wtk-ddpg" in err and "available for wtk: wtk-t" in err
+    assert "no benchmark wtk-sac" in err and "available for wtk: " in err and "wtk-t" in err
     assert main(["evaluate", "demo", *out]) == 2
     assert "unknown RQ1 system 'demo'" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="--n"):

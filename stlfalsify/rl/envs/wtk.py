@@ -120,7 +120,7 @@ RECIPES: dict[str, Recipe] = {
         steps=150_000,
         hyper=dict(
             learning_rate=1e-3,
-            gamma=0.99,
+            gamma=0.95,
             tau=5e-3,
             batch_size=256,
             buffer_size=1_000_000,
@@ -136,8 +136,10 @@ RECIPES: dict[str, Recipe] = {
             "episodes (1.5M steps), stop at a 20-episode average of 1500. Here: at most 150k "
             "steps (a tenth), so lr 1e-3 for both, tau 5e-3; stop at 2000 (at 1500 the run "
             "stopped after 27k steps with S1 in only 70/100 RQ1 runs) "
-            "and batch 256; gamma 0.99 (gamma 1 with time-limit bootstrapping has no finite "
-            "value); n-step 20 (the TD3 script's value; DDPG's is not in the card); OU sigma "
+            "and batch 256; gamma 0.95, the TD3 script's (gamma 1 with time-limit bootstrapping "
+            "has no finite value; with 0.99 two runs reached S1 in only 72-78/100 RQ1 runs, with "
+            "0.95 in 100/100); n-step 20 (the TD3 script's value; DDPG's is not in the card); "
+            "OU sigma "
             "0.01 of the normalised range (0.5 units of V: the reward band is 0.1 m, and one "
             "0.1-s step of 5 units moves H by 0.125 m, so larger noise never lets it in)."
         ),
