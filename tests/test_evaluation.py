@@ -167,3 +167,24 @@ def test_cli_errors(tmp_path, capsys):
     with pytest.raises(SystemExit, match="--n"):
         main(["evaluate", "wtk", "--n", "0", *out])
     assert not list(tmp_path.iterdir())
+
+
+def test_acc_drl_controllers_are_built_without_early_termination(monkeypatch):
+    """ACC's RQ1 model ANDs the RL models' isdone with 0: its DRL entries get
+    terminate=False on top of RQ1_SETTINGS, the MPC entry does not."""
+    from stlfalsify.evaluation import rq1
+
+    calls = {}
+
+    def recording_make(bench_id, **overrides):
+        calls[bench_id] = overrides
+        raise RuntimeError("recorded")
+
+    monkeypatch.setattr(rq1, "make", recording_make)
+    monkeypatch.setattr(rq1, "controller_ids", lambda system, cs: [f"{system}-{c}" for c in cs])
+    for controller in ("t", "ddpg", "sac"):
+        with pytest.raises(RuntimeError, match="recorded"):
+            rq1.evaluate("acc", [controller], n=1)
+    assert "terminate" not in calls["acc-t"]
+    assert calls["acc-ddpg"]["terminate"] is False and calls["acc-sac"]["terminate"] is False
+    assert calls["acc-ddpg"]["horizon"] == calls["acc-t"]["horizon"]  # RQ1_SETTINGS for both

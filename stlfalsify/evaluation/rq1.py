@@ -12,7 +12,9 @@ metrics) says about the artifact's RQ1 model:
   artifact has no randomness, every run is the nominal start). MATLAB's block RNG streams
   cannot be reproduced; :func:`draw` uses a numpy ``Generator`` seeded by ``seed``.
 * ``overrides``: the evaluation model's parameters, passed to
-  ``make(f"{system}-{controller}", **overrides)`` for every controller.
+  ``make(f"{system}-{controller}", **overrides)`` for every controller, plus
+  ``controller_overrides[controller]`` for that controller only (ACC's DRL entries never
+  stop early in the evaluation model: ``terminate=False``).
 * ``specs``: the registered spec names playing S1 ... S5 (the paper's Table 2 specs, never
   the RQ1 scripts' variants; ``None`` where Table 2 has none).
 
@@ -119,12 +121,18 @@ class RQ1Setup:
     inputs: InputSpec
     specs: Mapping[str, str | None]
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    controller_overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     draw: Draw = "uniform"
     nominal: tuple[float, ...] | None = None
     card: str = ""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "overrides", MappingProxyType(dict(self.overrides)))
+        object.__setattr__(
+            self,
+            "controller_overrides",
+            MappingProxyType({c: dict(o) for c, o in self.controller_overrides.items()}),
+        )
         specs = {c: self.specs.get(c) for c in CATEGORIES}
         object.__setattr__(self, "specs", MappingProxyType(specs))
         if (self.draw == "nominal") != (self.nominal is not None):
@@ -146,6 +154,8 @@ SETUPS: Mapping[str, RQ1Setup] = MappingProxyType(
                 InputSpec([(InputSignal("in_lead", -1.0, 1.0), PiecewiseConstant(15))]),
                 _table2("S1", "S2", "S3", "S4", "S5"),
                 overrides=ACC_RQ1_SETTINGS,
+                # the evaluation model ANDs the RL models' isdone with 0 (card §6.1)
+                controller_overrides={a: {"terminate": False} for a in ("ddpg", "td3", "sac")},
                 card="ACC §2.3 (a_lead ~ U(-1, 1) every 2 s over T = 30 s, v0_lead = 25), §8",
             ),
             RQ1Setup(
@@ -330,7 +340,8 @@ def evaluate(
     for bench_id in ids:
         if on_start is not None:
             on_start(bench_id)
-        bench = make(bench_id, **s.overrides)
+        controller = bench_id[len(system) + 1 :]
+        bench = make(bench_id, **s.overrides, **s.controller_overrides.get(controller, {}))
         specs = {c: None if name is None else bench.spec(name) for c, name in s.specs.items()}
         runs = evaluate_runs(simulate_runs(bench, s.inputs, theta), specs)
         results.append(ControllerResult(bench_id, runs, summarise(runs)))
