@@ -215,7 +215,13 @@ def _depth(f) -> int:
 )
 @given(formulas(), traces(), st.booleans(), st.booleans())
 def test_compiled_matches_naive(formula, trace, hold, closed):
-    target(float(_depth(formula)))  # steer the search towards deep formulas
+    depth = _depth(formula)
+    # steer the search towards deep formulas, up to depth 5: the naive oracle's cost grows
+    # like n^depth, and an unbounded target let hypothesis climb to formulas that took it
+    # tens of minutes
+    target(float(min(depth, 5)))
+    if depth > 7:
+        return
     opts = {
         "empty_window": "hold_last" if hold else "vacuous",
         "until": "closed" if closed else "taliro",
