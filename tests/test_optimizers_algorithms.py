@@ -234,18 +234,32 @@ def kriging_data() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 def test_likelihood_gradient() -> None:
     x, y = kriging_data()
     z = (x - x.min(0)) / np.ptp(x, axis=0)
-    sq = (z[:, None] - z[None]) ** 2
+    pairs = kriging._pairs(z)
     theta = np.array([2.0, 1.0, 0.5])
-    _, grad = kriging._likelihood(theta, sq, y, 1e-6)
+    _, grad = kriging._likelihood(theta, pairs, y, 1e-6)
     numeric = [
         (
-            kriging._likelihood(theta + e, sq, y, 1e-6)[0]
-            - kriging._likelihood(theta - e, sq, y, 1e-6)[0]
+            kriging._likelihood(theta + e, pairs, y, 1e-6)[0]
+            - kriging._likelihood(theta - e, pairs, y, 1e-6)[0]
         )
         / 2e-6
         for e in np.eye(3) * 1e-6
     ]
     np.testing.assert_allclose(grad, numeric, rtol=1e-4)
+
+
+def test_likelihood_matches_dense_formula() -> None:
+    """The pairwise LAPACK likelihood against the dense textbook one."""
+    x, y = kriging_data()
+    z = (x - x.min(0)) / np.ptp(x, axis=0)
+    theta, nugget = np.array([3.0, 0.2, 1.5]), 1e-6
+    c = np.exp(-(((z[:, None] - z[None]) ** 2) @ theta)) + nugget * np.eye(len(y))
+    one = np.ones(len(y))
+    beta = one @ np.linalg.solve(c, y) / (one @ np.linalg.solve(c, one))
+    sigma2 = (y - beta) @ np.linalg.solve(c, y - beta) / len(y)
+    expected = len(y) * np.log(sigma2) + np.linalg.slogdet(c)[1]
+    value, _ = kriging._likelihood(theta, kriging._pairs(z), y, nugget)
+    assert value == pytest.approx(expected, rel=1e-9)
 
 
 def test_kriging_prediction_formulas() -> None:

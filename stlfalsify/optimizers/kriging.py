@@ -35,7 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import LinAlgError, cho_solve, cholesky, solve_triangular
+from scipy.linalg import LinAlgError, cho_solve, solve_triangular
+from scipy.linalg.lapack import dpotrf, dpotri, dpotrs
 from scipy.optimize import minimize
 from scipy.spatial.distance import cdist
 from scipy.stats import norm
@@ -87,6 +88,39 @@ class KrigingModel:
         return np.exp(-cdist(z * root, self.x_train * root, "sqeuclidean"))
 
 
+@dataclass(frozen=True)
+class _Pairs:
+    """The squared scaled distances of the ``k (k - 1) / 2`` pairs ``i > j``, per coordinate.
+
+    ``R`` is symmetric with a unit diagonal, so the likelihood needs only these pairs: half
+    the work of the full ``(k, k, d)`` array, and no ``k x k`` identity solves.
+    """
+
+    k: int
+    rows: NDArray[np.intp]
+    cols: NDArray[np.intp]
+    sq: NDArray[np.float64]
+    """Shape (k (k - 1) / 2, d)."""
+
+    def correlation(
+        self, theta: NDArray[np.float64], nugget: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``C = R(theta) + nugget I`` with only its lower triangle filled (LAPACK reads no
+        more), and ``R`` on the pairs."""
+        r = np.exp(-(self.sq @ theta))
+        c = np.zeros((self.k, self.k))
+        c[self.rows, self.cols] = r
+        c.flat[:: self.k + 1] = 1.0 + nugget
+        return c, r
+
+
+def _pairs(z: NDArray[np.float64]) -> _Pairs:
+    k = len(z)
+    rows, cols = np.tril_indices(k, -1)
+    diff = z[rows] - z[cols]
+    return _Pairs(k, rows, cols, diff * diff)
+
+
 def fit_kriging(
     x: NDArray[np.float64], y: NDArray[np.float64], rng: np.random.Generator
 ) -> KrigingModel:
@@ -98,14 +132,14 @@ def fit_kriging(
     x_scale = x.max(axis=0) - x_min
     x_scale[x_scale == 0] = 1.0
     z = (x - x_min) / x_scale
-    diff = z[:, None, :] - z[None, :, :]
-    sq = diff * diff  # (k, k, d)
-    mean_abs = np.abs(diff).mean(axis=(0, 1))
+    pairs = _pairs(z)
+    # mean |x_ih - x_jh| over all k^2 ordered pairs, the zero diagonal included
+    mean_abs = 2.0 * np.sqrt(pairs.sq).sum(axis=0) / k**2
     mean_abs[mean_abs == 0] = 1.0
     theta0 = np.log(2) / d / mean_abs**2
-    nugget = _nugget(np.exp(-(sq @ theta0)))
-    theta = theta0 if np.ptp(y) == 0 else _fit_theta(sq, y, nugget, theta0, rng)
-    return _model(x, x_min, x_scale, z, y, theta, nugget, sq)
+    nugget = _nugget(pairs.correlation(theta0, 0.0)[0])
+    theta = theta0 if np.ptp(y) == 0 else _fit_theta(pairs, y, nugget, theta0, rng)
+    return _model(x, x_min, x_scale, z, y, theta, nugget, pairs)
 
 
 def expected_improvement(
@@ -132,8 +166,8 @@ def expected_improvement(
 
 
 def _nugget(r0: NDArray[np.float64]) -> float:
-    """The nugget that caps ``cond(R0 + delta I)`` near ``e^13``."""
-    eig = np.linalg.eigvalsh(r0)
+    """The nugget that caps ``cond(R0 + delta I)`` near ``e^13`` (``r0``: lower triangle)."""
+    eig = np.linalg.eigvalsh(r0, UPLO="L")
     lam_max = float(eig[-1])
     smallest = float(np.min(np.abs(eig)))
     cap = np.exp(LOG_COND_CAP)
@@ -144,7 +178,7 @@ def _nugget(r0: NDArray[np.float64]) -> float:
 
 
 def _fit_theta(
-    sq: NDArray[np.float64],
+    pairs: _Pairs,
     y: NDArray[np.float64],
     nugget: float,
     theta0: NDArray[np.float64],
@@ -155,7 +189,7 @@ def _fit_theta(
 
     def objective(log_theta: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
         theta = np.exp(log_theta)
-        value, grad = _likelihood(theta, sq, y, nugget)
+        value, grad = _likelihood(theta, pairs, y, nugget)
         if not best or value < best[0][0]:
             best[:] = [(value, theta)]
         return value, grad * theta
@@ -180,26 +214,39 @@ def _fit_theta(
 
 
 def _likelihood(
-    theta: NDArray[np.float64], sq: NDArray[np.float64], y: NDArray[np.float64], nugget: float
+    theta: NDArray[np.float64], pairs: _Pairs, y: NDArray[np.float64], nugget: float
 ) -> tuple[float, NDArray[np.float64]]:
-    """``k ln sigma2 + ln det C`` and its gradient in ``theta``; raises ``LinAlgError``."""
+    """``k ln sigma2 + ln det C`` and its gradient in ``theta``; raises ``LinAlgError``.
+
+    The gradient is ``-sum_ij (C^-1 - alpha alpha' / sigma2)_ij R_ij (x_ih - x_jh)^2``, summed
+    over the pairs ``i > j`` and doubled (the diagonal terms vanish). LAPACK's ``potri`` gives
+    ``C^-1`` from the Cholesky factor at a third of the cost of solving against ``I``.
+    """
     k = len(y)
-    r = np.exp(-(sq @ theta))
-    c = r + nugget * np.eye(k)
-    if not np.all(np.isfinite(c)):
+    c, r = pairs.correlation(theta, nugget)
+    if not np.all(np.isfinite(r)):
         raise LinAlgError("non-finite correlation matrix")
-    chol = cholesky(c, lower=True, check_finite=False)
-    c_inv = cho_solve((chol, True), np.eye(k), check_finite=False)
-    c_inv_one = c_inv.sum(axis=1)
+    chol = _cholesky(c)
+    solved, _ = dpotrs(chol, np.stack([np.ones(k), y], axis=1), lower=1)
+    c_inv_one, c_inv_y = solved[:, 0], solved[:, 1]
     beta = float(c_inv_one @ y / c_inv_one.sum())
-    alpha = c_inv @ (y - beta)
+    alpha = c_inv_y - beta * c_inv_one
     sigma2 = float((y - beta) @ alpha) / k
     if not sigma2 > 0:
         raise LinAlgError("non-positive process variance")
     value = k * np.log(sigma2) + 2 * np.sum(np.log(np.diag(chol)))
-    w = (c_inv - np.outer(alpha, alpha) / sigma2) * r
-    grad = -np.tensordot(w, sq, axes=([0, 1], [0, 1]))
-    return float(value), grad
+    c_inv, _ = dpotri(chol, lower=1)
+    rows, cols = pairs.rows, pairs.cols
+    w = (c_inv[rows, cols] - alpha[rows] * alpha[cols] / sigma2) * r
+    return float(value), -2.0 * (w @ pairs.sq)
+
+
+def _cholesky(c: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Lower Cholesky factor of ``c`` (its lower triangle is read); raises ``LinAlgError``."""
+    chol, info = dpotrf(c, lower=1, clean=1)
+    if info != 0:
+        raise LinAlgError("correlation matrix is not positive definite")
+    return chol
 
 
 def _model(
@@ -210,11 +257,10 @@ def _model(
     y: NDArray[np.float64],
     theta: NDArray[np.float64],
     nugget: float,
-    sq: NDArray[np.float64],
+    pairs: _Pairs,
 ) -> KrigingModel:
     k = len(y)
-    c = np.exp(-(sq @ theta)) + nugget * np.eye(k)
-    chol = cholesky(c, lower=True, check_finite=False)
+    chol = _cholesky(pairs.correlation(theta, nugget)[0])
     c_inv_one = cho_solve((chol, True), np.ones(k), check_finite=False)
     one_c_inv_one = float(c_inv_one.sum())
     if np.ptp(y) == 0:  # exactly the constant, with zero variance
