@@ -26,9 +26,11 @@ from stlfalsify.systems import (
     register,
     step_system,
 )
+from stlfalsify.systems import agents as agents_module
 from stlfalsify.systems import registry as registry_module
 from stlfalsify.systems.base import time_grid
 from stlfalsify.systems.demo import TankParams
+from stlfalsify.systems.registry import params_factory
 
 U = [InputSignal("u", -1.0, 1.0)]
 RNG = np.random.default_rng(7)
@@ -369,6 +371,38 @@ def test_make_errors_and_overrides(clean_registry):
     register("not-a-bench", lambda: 42)
     with pytest.raises(TypeError, match="not Benchmark"):
         make("not-a-bench")
+
+
+@dataclasses.dataclass(frozen=True)
+class _ToyParams:
+    gain: float = 1.0
+
+
+def test_params_factory_and_register_trained(clean_registry, monkeypatch):
+    built = []
+
+    def build(p: _ToyParams) -> Benchmark:
+        built.append(p)
+        return _toy_factory(p.gain)
+
+    factory = params_factory("toy-p", _ToyParams, build)
+    register("toy-p", factory)
+    assert make("toy-p", gain=4.0).id == "toy-p" and built == [_ToyParams(4.0)]
+    with pytest.raises(UnknownNameError, match=r"unknown toy-p parameter 'gian'.*gain"):
+        make("toy-p", gian=1.0)
+    assert "_ToyParams" in factory.__doc__
+
+    monkeypatch.setattr(agents_module, "available_agents", lambda: ["toy-ddpg", "toy-td3"])
+    entries = {id: factory for id in ("toy-ddpg", "toy-sac")}
+    assert agents_module.register_trained(entries) == ["toy-ddpg"]
+    hybrids = {"toy-hs": factory, "toy-ha": factory}
+    assert agents_module.register_trained(hybrids, needs=["toy-ddpg", "toy-sac"]) == []
+    assert agents_module.register_trained(hybrids, needs=["toy-ddpg", "toy-td3"]) == [
+        "toy-hs",
+        "toy-ha",
+    ]
+    assert {"toy-ddpg", "toy-hs", "toy-ha"} <= set(list_benchmarks())
+    assert "toy-sac" not in list_benchmarks()
 
 
 def test_benchmark_specs_and_validation(clean_registry):

@@ -199,14 +199,17 @@ def _fit_theta(
         lower = np.log(floor)
         begin = np.maximum(np.log(np.maximum(start, floor)), lower)
         try:
-            result = minimize(
-                objective,
-                begin,
-                jac=True,
-                method="L-BFGS-B",
-                bounds=[(lower, None)] * len(begin),
-                options={"maxiter": MAX_ITER},
-            )
+            # a line search may try theta = inf (theta is unbounded above): the correlation
+            # matrix is then non-finite, a LinAlgError below, not a warning for the user
+            with np.errstate(over="ignore", invalid="ignore"):
+                result = minimize(
+                    objective,
+                    begin,
+                    jac=True,
+                    method="L-BFGS-B",
+                    bounds=[(lower, None)] * len(begin),
+                    options={"maxiter": MAX_ITER},
+                )
         except LinAlgError:
             continue
         return np.exp(result.x)

@@ -89,7 +89,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
-from stlfalsify.systems.agents import available_agents, load_agent
+from stlfalsify.systems.agents import algorithm_name, load_agent, register_trained
 from stlfalsify.systems.base import GridSystem
 from stlfalsify.systems.controllers.hybrid import (
     HYBRID_VARIANTS,
@@ -102,7 +102,13 @@ from stlfalsify.systems.controllers.hybrid import (
 )
 from stlfalsify.systems.controllers.mlp import MLP, mlp_act
 from stlfalsify.systems.controllers.mpc import LinearMPC, MPCData, mpc_step
-from stlfalsify.systems.registry import Benchmark, register, replace_params
+from stlfalsify.systems.registry import (
+    Benchmark,
+    BenchmarkFactory,
+    params_factory,
+    register,
+    replace_params,
+)
 
 #: Overrides for the RQ1 / RQ3 evaluation setting (card §2.3, §5):
 #: ``make("acc-t", **RQ1_SETTINGS)``.
@@ -655,15 +661,14 @@ def make_acc_t(**overrides: Any) -> Benchmark:
     )
 
 
-def _drl_factory(agent_id: str) -> Any:
+def _drl_factory(agent_id: str) -> BenchmarkFactory:
     """The factory of the entry ``agent_id`` (the plant of :class:`ACCDRLParams`,
     overridable)."""
 
-    def make_acc_drl(**overrides: Any) -> Benchmark:
-        p = replace_params(ACCDRLParams(), overrides, benchmark=agent_id)
+    def build(p: ACCDRLParams) -> Benchmark:
         system = AdaptiveCruiseControlDRL(p, agent_id)
         low, high = system.agent.low[0], system.agent.high[0]
-        algo = agent_id.split("-")[1].upper()
+        algo = algorithm_name(agent_id)
         return _benchmark(
             agent_id,
             system,
@@ -672,16 +677,14 @@ def _drl_factory(agent_id: str) -> Any:
             "RQ1_DRL_SETTINGS",
         )
 
-    make_acc_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace ACCDRLParams fields."
-    return make_acc_drl
+    return params_factory(agent_id, ACCDRLParams, build)
 
 
-def _hybrid_factory(variant: str) -> Any:
+def _hybrid_factory(variant: str) -> BenchmarkFactory:
     """The factory of the hybrid ``acc-<variant>`` (:class:`ACCHybridParams`, overridable)."""
     id = f"acc-{variant}"
 
-    def make_acc_hybrid(**overrides: Any) -> Benchmark:
-        p = replace_params(ACCHybridParams(), overrides, benchmark=id)
+    def build(p: ACCHybridParams) -> Benchmark:
         rule = {
             "hs": f"the MPC when d_rel - d_safe > {p.switch_threshold:g} m, else DDPG",
             "ha": "the mean of the MPC's and DDPG's commands",
@@ -693,14 +696,9 @@ def _hybrid_factory(variant: str) -> Any:
             "RQ1_SETTINGS",
         )
 
-    make_acc_hybrid.__doc__ = f"The ``{id}`` entry; ``overrides`` replace ACCHybridParams fields."
-    return make_acc_hybrid
+    return params_factory(id, ACCHybridParams, build)
 
 
 register("acc-t", make_acc_t)
-for _agent in ("acc-ddpg", "acc-td3", "acc-sac"):
-    if _agent in available_agents():
-        register(_agent, _drl_factory(_agent))
-if HYBRID_AGENT in available_agents():
-    for _variant in HYBRID_VARIANTS:
-        register(f"acc-{_variant}", _hybrid_factory(_variant))
+register_trained({a: _drl_factory(a) for a in ("acc-ddpg", "acc-td3", "acc-sac")})
+register_trained({f"acc-{v}": _hybrid_factory(v) for v in HYBRID_VARIANTS}, needs=[HYBRID_AGENT])

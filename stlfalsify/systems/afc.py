@@ -92,7 +92,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
-from stlfalsify.systems.agents import available_agents, load_agent
+from stlfalsify.systems.agents import algorithm_name, load_agent, register_trained
 from stlfalsify.systems.base import GridSystem
 from stlfalsify.systems.controllers.hybrid import (
     HYBRID_VARIANTS,
@@ -104,7 +104,13 @@ from stlfalsify.systems.controllers.hybrid import (
     switch_weight,
 )
 from stlfalsify.systems.controllers.mlp import MLP, mlp_act
-from stlfalsify.systems.registry import Benchmark, register, replace_params
+from stlfalsify.systems.registry import (
+    Benchmark,
+    BenchmarkFactory,
+    params_factory,
+    register,
+    replace_params,
+)
 
 
 @dataclass(frozen=True)
@@ -970,12 +976,11 @@ def make_afc_t(**overrides: Any) -> Benchmark:
 AGENT_OBSERVATIONS = {"afc-ddpg": 6, "afc-ppo": 7, "afc-a2c": 7}
 
 
-def _drl_factory(agent_id: str) -> Any:
+def _drl_factory(agent_id: str) -> BenchmarkFactory:
     """The factory of the entry ``agent_id`` (the plant of :class:`AFCParams`, overridable)."""
 
-    def make_afc_drl(**overrides: Any) -> Benchmark:
-        p = replace_params(AFCParams(), overrides, benchmark=agent_id)
-        algo = agent_id.split("-")[1].upper()
+    def build(p: AFCParams) -> Benchmark:
+        algo = algorithm_name(agent_id)
         mu = ", delayed mu" if AGENT_OBSERVATIONS[agent_id] == 7 else ""
         return _benchmark(
             agent_id,
@@ -984,16 +989,14 @@ def _drl_factory(agent_id: str) -> Any:
             f"omega, theta, MAF, af_meas, AFref, AF{mu})",
         )
 
-    make_afc_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace AFCParams fields."
-    return make_afc_drl
+    return params_factory(agent_id, AFCParams, build)
 
 
-def _hybrid_factory(variant: str) -> Any:
+def _hybrid_factory(variant: str) -> BenchmarkFactory:
     """The factory of the hybrid ``afc-<variant>`` (:class:`AFCHybridParams`, overridable)."""
     id = f"afc-{variant}"
 
-    def make_afc_hybrid(**overrides: Any) -> Benchmark:
-        p = replace_params(AFCHybridParams(), overrides, benchmark=id)
+    def build(p: AFCHybridParams) -> Benchmark:
         rule = {
             "hs": f"the PI while mu^- < {p.switch_threshold:g}, else DDPG",
             "ha": "the mean of the PI's and DDPG's fuel",
@@ -1004,14 +1007,9 @@ def _hybrid_factory(variant: str) -> Any:
             f"a hybrid of the PI + feed-forward controller and the DDPG agent ({rule})",
         )
 
-    make_afc_hybrid.__doc__ = f"The ``{id}`` entry; ``overrides`` replace AFCHybridParams fields."
-    return make_afc_hybrid
+    return params_factory(id, AFCHybridParams, build)
 
 
 register("afc-t", make_afc_t)
-for _agent in AGENT_OBSERVATIONS:
-    if _agent in available_agents():
-        register(_agent, _drl_factory(_agent))
-if HYBRID_AGENT in available_agents():
-    for _variant in HYBRID_VARIANTS:
-        register(f"afc-{_variant}", _hybrid_factory(_variant))
+register_trained({a: _drl_factory(a) for a in AGENT_OBSERVATIONS})
+register_trained({f"afc-{v}": _hybrid_factory(v) for v in HYBRID_VARIANTS}, needs=[HYBRID_AGENT])

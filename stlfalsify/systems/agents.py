@@ -11,6 +11,7 @@ reproduces it). Reading them needs numpy only.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ from numpy.typing import NDArray
 
 from stlfalsify.errors import UnknownNameError
 from stlfalsify.systems.controllers.mlp import MLP
+from stlfalsify.systems.registry import BenchmarkFactory, register
 
 #: The folder of the shipped agents.
 WEIGHTS_DIR = Path(str(resources.files("stlfalsify.systems"))) / "weights"
@@ -73,6 +75,28 @@ def read_agent(path: str | Path) -> tuple[MLP, dict[str, Any], dict[str, NDArray
 def available_agents() -> list[str]:
     """Ids of the shipped agents (e.g. ``"wtk-ddpg"``), sorted."""
     return sorted(p.stem for p in WEIGHTS_DIR.glob("*.npz"))
+
+
+def algorithm_name(agent_id: str) -> str:
+    """The algorithm of ``agent_id`` as the paper writes it: ``"acc-td3"`` -> ``"TD3"``."""
+    return agent_id.split("-")[1].upper()
+
+
+def register_trained(
+    entries: Mapping[str, BenchmarkFactory], *, needs: Iterable[str] | None = None
+) -> list[str]:
+    """Register each entry (id -> factory) whose trained agents ship, and return their ids.
+
+    An entry needs the agents ``needs`` (a hybrid: the agents it combines), or by default
+    the agent of its own id (a DRL entry): without their weights it stays unregistered.
+    """
+    shipped = set(available_agents())
+    registered = []
+    for entry_id, factory in entries.items():
+        if shipped.issuperset([entry_id] if needs is None else needs):
+            register(entry_id, factory)
+            registered.append(entry_id)
+    return registered
 
 
 def load_agent(agent_id: str) -> tuple[MLP, dict[str, Any]]:

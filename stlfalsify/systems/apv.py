@@ -65,11 +65,17 @@ from numpy.typing import NDArray
 from stlfalsify.errors import InputError
 from stlfalsify.signals import Constant, InputSignal, InputSpec
 from stlfalsify.systems import apv_planner as planner
-from stlfalsify.systems.agents import available_agents, load_agent
+from stlfalsify.systems.agents import algorithm_name, load_agent, register_trained
 from stlfalsify.systems.base import GridSystem
 from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.controllers.qp import QP_OPTIMAL, solve_qp
-from stlfalsify.systems.registry import Benchmark, register, replace_params
+from stlfalsify.systems.registry import (
+    Benchmark,
+    BenchmarkFactory,
+    params_factory,
+    register,
+    replace_params,
+)
 
 F64 = NDArray[np.float64]
 
@@ -543,12 +549,11 @@ def make_apv_t(**overrides: Any) -> Benchmark:
     )
 
 
-def _drl_factory(agent_id: str) -> Any:
+def _drl_factory(agent_id: str) -> BenchmarkFactory:
     """The factory of the entry ``agent_id`` (the plant of :class:`APVParams`, overridable)."""
 
-    def make_apv_drl(**overrides: Any) -> Benchmark:
-        p = replace_params(APVParams(), overrides, benchmark=agent_id)
-        algo = agent_id.split("-")[1].upper()
+    def build(p: APVParams) -> Benchmark:
+        algo = algorithm_name(agent_id)
         return _benchmark(
             agent_id,
             ParkingValetDRL(p, agent_id),
@@ -558,11 +563,8 @@ def _drl_factory(agent_id: str) -> Any:
             "errors and the previous action) on a kinematic bicycle; ",
         )
 
-    make_apv_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace APVParams fields."
-    return make_apv_drl
+    return params_factory(agent_id, APVParams, build)
 
 
 register("apv-t", make_apv_t)
-for _agent in ("apv-ddpg", "apv-td3"):
-    if _agent in available_agents():
-        register(_agent, _drl_factory(_agent))
+register_trained({a: _drl_factory(a) for a in ("apv-ddpg", "apv-td3")})

@@ -108,7 +108,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
-from stlfalsify.systems.agents import available_agents, load_agent
+from stlfalsify.systems.agents import algorithm_name, load_agent, register_trained
 from stlfalsify.systems.base import GridSystem
 from stlfalsify.systems.controllers.hybrid import (
     HYBRID_VARIANTS,
@@ -121,7 +121,13 @@ from stlfalsify.systems.controllers.hybrid import (
 )
 from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.controllers.qp import QP_OPTIMAL, solve_qp
-from stlfalsify.systems.registry import Benchmark, register, replace_params
+from stlfalsify.systems.registry import (
+    Benchmark,
+    BenchmarkFactory,
+    params_factory,
+    register,
+    replace_params,
+)
 
 F64 = NDArray[np.float64]
 
@@ -905,12 +911,11 @@ def make_cstr_t(**overrides: Any) -> Benchmark:
     )
 
 
-def _drl_factory(agent_id: str) -> Any:
+def _drl_factory(agent_id: str) -> BenchmarkFactory:
     """The factory of the entry ``agent_id`` (the plant of :class:`CSTRParams`, overridable)."""
 
-    def make_cstr_drl(**overrides: Any) -> Benchmark:
-        p = replace_params(CSTRParams(), overrides, benchmark=agent_id)
-        algo = agent_id.split("-")[1].upper()
+    def build(p: CSTRParams) -> Benchmark:
+        algo = algorithm_name(agent_id)
         return _benchmark(
             agent_id,
             CSTRDRL(p, agent_id),
@@ -919,16 +924,14 @@ def _drl_factory(agent_id: str) -> Any:
             "rate-limited to 5 K per step), ",
         )
 
-    make_cstr_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace CSTRParams fields."
-    return make_cstr_drl
+    return params_factory(agent_id, CSTRParams, build)
 
 
-def _hybrid_factory(variant: str) -> Any:
+def _hybrid_factory(variant: str) -> BenchmarkFactory:
     """The factory of the hybrid ``cstr-<variant>`` (:class:`CSTRHybridParams`, overridable)."""
     id = f"cstr-{variant}"
 
-    def make_cstr_hybrid(**overrides: Any) -> Benchmark:
-        p = replace_params(CSTRHybridParams(), overrides, benchmark=id)
+    def build(p: CSTRHybridParams) -> Benchmark:
         rule = {
             "hs": f"TD3 when error >= {p.switch_threshold:g}, else the NMPC",
             "ha": "the mean of TD3's and the NMPC's Tc",
@@ -940,14 +943,9 @@ def _hybrid_factory(variant: str) -> Any:
             f"the TD3 agent ({rule}), ",
         )
 
-    make_cstr_hybrid.__doc__ = f"The ``{id}`` entry; ``overrides`` replace CSTRHybridParams fields."
-    return make_cstr_hybrid
+    return params_factory(id, CSTRHybridParams, build)
 
 
 register("cstr-t", make_cstr_t)
-for _agent in ("cstr-ddpg", "cstr-ppo", "cstr-td3"):
-    if _agent in available_agents():
-        register(_agent, _drl_factory(_agent))
-if HYBRID_AGENT in available_agents():
-    for _variant in HYBRID_VARIANTS:
-        register(f"cstr-{_variant}", _hybrid_factory(_variant))
+register_trained({a: _drl_factory(a) for a in ("cstr-ddpg", "cstr-ppo", "cstr-td3")})
+register_trained({f"cstr-{v}": _hybrid_factory(v) for v in HYBRID_VARIANTS}, needs=[HYBRID_AGENT])

@@ -99,7 +99,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from stlfalsify.errors import InputError
 from stlfalsify.signals import Constant, InputSignal, InputSpec
-from stlfalsify.systems.agents import available_agents, load_agent
+from stlfalsify.systems.agents import algorithm_name, load_agent, register_trained
 from stlfalsify.systems.base import GridSystem
 from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.controllers.qp import (
@@ -108,7 +108,13 @@ from stlfalsify.systems.controllers.qp import (
     factor_hessian,
     solve_qp_factored,
 )
-from stlfalsify.systems.registry import Benchmark, register, replace_params
+from stlfalsify.systems.registry import (
+    Benchmark,
+    BenchmarkFactory,
+    params_factory,
+    register,
+    replace_params,
+)
 
 F64 = NDArray[np.float64]
 
@@ -775,12 +781,11 @@ def make_lka_t(**overrides: Any) -> Benchmark:
     )
 
 
-def _drl_factory(agent_id: str) -> Any:
+def _drl_factory(agent_id: str) -> BenchmarkFactory:
     """The factory of the entry ``agent_id`` (the plant of :class:`LKAParams`, overridable)."""
 
-    def make_lka_drl(**overrides: Any) -> Benchmark:
-        p = replace_params(LKAParams(), overrides, benchmark=agent_id)
-        algo = agent_id.split("-")[1].upper()
+    def build(p: LKAParams) -> Benchmark:
+        algo = algorithm_name(agent_id)
         return _benchmark(
             agent_id,
             LaneKeepingDRL(p, agent_id),
@@ -788,11 +793,8 @@ def _drl_factory(agent_id: str) -> Any:
             "in [-0.5, 0.5] rad every 0.1 s from [int e1, e1, int e2, e2, e1', e2']); ",
         )
 
-    make_lka_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace LKAParams fields."
-    return make_lka_drl
+    return params_factory(agent_id, LKAParams, build)
 
 
 register("lka-t", make_lka_t)
-for _agent in ("lka-ddpg", "lka-ppo", "lka-a2c", "lka-sac"):
-    if _agent in available_agents():
-        register(_agent, _drl_factory(_agent))
+register_trained({a: _drl_factory(a) for a in ("lka-ddpg", "lka-ppo", "lka-a2c", "lka-sac")})

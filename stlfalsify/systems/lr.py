@@ -57,7 +57,7 @@ from numpy.typing import NDArray
 
 from stlfalsify.errors import InputError
 from stlfalsify.signals import Constant, InputSignal, InputSpec
-from stlfalsify.systems.agents import available_agents, load_agent
+from stlfalsify.systems.agents import algorithm_name, load_agent, register_trained
 from stlfalsify.systems.base import GridSystem
 from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.controllers.qp import QP_OPTIMAL, factor_hessian, solve_qp_factored
@@ -69,7 +69,13 @@ from stlfalsify.systems.lr_planner import (
     rk4_interval,
     rk4_interval_sens,
 )
-from stlfalsify.systems.registry import Benchmark, register, replace_params
+from stlfalsify.systems.registry import (
+    Benchmark,
+    BenchmarkFactory,
+    params_factory,
+    register,
+    replace_params,
+)
 
 F64 = NDArray[np.float64]
 
@@ -515,12 +521,11 @@ def make_lr_t(**overrides: Any) -> Benchmark:
     )
 
 
-def _drl_factory(agent_id: str) -> Any:
+def _drl_factory(agent_id: str) -> BenchmarkFactory:
     """The factory of the entry ``agent_id`` (the plant of :class:`LRParams`, overridable)."""
 
-    def make_lr_drl(**overrides: Any) -> Benchmark:
-        p = replace_params(LRParams(), overrides, benchmark=agent_id)
-        algo = agent_id.split("-")[1].upper()
+    def build(p: LRParams) -> Benchmark:
+        algo = algorithm_name(agent_id)
         return _benchmark(
             agent_id,
             RocketLandingDRL(p, agent_id),
@@ -530,11 +535,8 @@ def _drl_factory(agent_id: str) -> Any:
             "previous thrusts and the planned velocities); ",
         )
 
-    make_lr_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace LRParams fields."
-    return make_lr_drl
+    return params_factory(agent_id, LRParams, build)
 
 
 register("lr-t", make_lr_t)
-for _agent in ("lr-ddpg",):
-    if _agent in available_agents():
-        register(_agent, _drl_factory(_agent))
+register_trained({a: _drl_factory(a) for a in ("lr-ddpg",)})

@@ -175,6 +175,21 @@ def replace_params(params: P, overrides: Mapping[str, Any], *, benchmark: str) -
     return dataclasses.replace(params, **overrides)
 
 
+def params_factory(
+    id: str, defaults: Callable[[], P], build: Callable[[P], Benchmark]
+) -> BenchmarkFactory:
+    """The factory ``factory(**overrides)`` of ``id``: ``build`` of the parameters
+    ``defaults()`` with ``overrides`` replaced (see :func:`replace_params`)."""
+
+    def factory(**overrides: Any) -> Benchmark:
+        return build(replace_params(defaults(), overrides, benchmark=id))
+
+    name = getattr(defaults, "__name__", "parameter")
+    factory.__doc__ = f"The ``{id}`` entry; ``overrides`` replace fields of {name}()."
+    factory.__qualname__ = factory.__name__ = f"make_{id.replace('-', '_').replace('.', '_')}"
+    return factory
+
+
 def _check_overrides(id: str, factory: BenchmarkFactory, overrides: Mapping[str, Any]) -> None:
     """Check ``overrides`` against the factory's keyword parameters, unless it takes
     ``**kwargs`` (then the factory checks them, e.g. with :func:`replace_params`)."""

@@ -78,11 +78,17 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
-from stlfalsify.systems.agents import available_agents, load_agent
+from stlfalsify.systems.agents import algorithm_name, load_agent, register_trained
 from stlfalsify.systems.base import GridSystem
 from stlfalsify.systems.controllers.mlp import mlp_act
 from stlfalsify.systems.controllers.pid import STATE_SIZE, PIDParams, pid_law
-from stlfalsify.systems.registry import Benchmark, register, replace_params
+from stlfalsify.systems.registry import (
+    Benchmark,
+    BenchmarkFactory,
+    params_factory,
+    register,
+    replace_params,
+)
 
 #: Set-point schedule of the artifact's RQ2 model ``SC_T.mdl`` (internal name ``SC_PID``).
 ARTIFACT_MDL_SETPOINT = {"p_ref_final": 85.0, "p_ref_step_time": 10.0}
@@ -469,12 +475,11 @@ def make_sc_t(**overrides: Any) -> Benchmark:
     return _benchmark("sc-t", SteamCondenser(p), "a continuous PI pressure controller")
 
 
-def _drl_factory(agent_id: str) -> Any:
+def _drl_factory(agent_id: str) -> BenchmarkFactory:
     """The factory of the entry ``agent_id`` (the plant of :class:`SCParams`, overridable)."""
 
-    def make_sc_drl(**overrides: Any) -> Benchmark:
-        p = replace_params(SCParams(), overrides, benchmark=agent_id)
-        algo = agent_id.split("-")[1].upper()
+    def build(p: SCParams) -> Benchmark:
+        algo = algorithm_name(agent_id)
         return _benchmark(
             agent_id,
             SteamCondenserDRL(p, agent_id),
@@ -482,11 +487,8 @@ def _drl_factory(agent_id: str) -> Any:
             "[Tw, Fa, Q, Pm, Pm - P_ref])",
         )
 
-    make_sc_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace SCParams fields."
-    return make_sc_drl
+    return params_factory(agent_id, SCParams, build)
 
 
 register("sc-t", make_sc_t)
-for _agent in ("sc-ddpg", "sc-ppo", "sc-a2c"):
-    if _agent in available_agents():
-        register(_agent, _drl_factory(_agent))
+register_trained({a: _drl_factory(a) for a in ("sc-ddpg", "sc-ppo", "sc-a2c")})

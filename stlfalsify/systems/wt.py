@@ -98,10 +98,16 @@ from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
-from stlfalsify.systems.agents import available_agents, load_agent
+from stlfalsify.systems.agents import load_agent, register_trained
 from stlfalsify.systems.base import GridSystem
 from stlfalsify.systems.controllers.mlp import mlp_act
-from stlfalsify.systems.registry import Benchmark, register, replace_params
+from stlfalsify.systems.registry import (
+    Benchmark,
+    BenchmarkFactory,
+    params_factory,
+    register,
+    replace_params,
+)
 from stlfalsify.trace import Trace
 
 #: Extra saturation of the pitch command in the RL models, rad (13.75 deg).
@@ -651,18 +657,14 @@ def make_wt_t(**overrides: Any) -> Benchmark:
     return _benchmark("wt-t", WindTurbine(p))
 
 
-def _drl_factory(agent_id: str) -> Any:
+def _drl_factory(agent_id: str) -> BenchmarkFactory:
     """The factory of the entry ``agent_id`` (:func:`drl_params`, overridable)."""
 
-    def make_wt_drl(**overrides: Any) -> Benchmark:
-        p = replace_params(drl_params(), overrides, benchmark=agent_id)
+    def build(p: WTParams) -> Benchmark:
         return _benchmark(agent_id, WindTurbineDRL(p, agent_id))
 
-    make_wt_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace WTParams fields."
-    return make_wt_drl
+    return params_factory(agent_id, drl_params, build)
 
 
 register("wt-t", make_wt_t)
-for _agent in ("wt-ddpg", "wt-ppo"):
-    if _agent in available_agents():
-        register(_agent, _drl_factory(_agent))
+register_trained({a: _drl_factory(a) for a in ("wt-ddpg", "wt-ppo")})

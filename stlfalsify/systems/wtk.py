@@ -57,7 +57,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from stlfalsify.signals import InputSignal, InputSpec, PiecewiseConstant
-from stlfalsify.systems.agents import available_agents, load_agent
+from stlfalsify.systems.agents import algorithm_name, load_agent, register_trained
 from stlfalsify.systems.base import GridSystem
 from stlfalsify.systems.controllers.hybrid import (
     HYBRID_VARIANTS,
@@ -70,7 +70,13 @@ from stlfalsify.systems.controllers.hybrid import (
 )
 from stlfalsify.systems.controllers.mlp import MLP, mlp_act
 from stlfalsify.systems.controllers.pid import STATE_SIZE, PIDParams, pid_step
-from stlfalsify.systems.registry import Benchmark, register, replace_params
+from stlfalsify.systems.registry import (
+    Benchmark,
+    BenchmarkFactory,
+    params_factory,
+    register,
+    replace_params,
+)
 
 
 @dataclass(frozen=True)
@@ -412,12 +418,11 @@ def make_wtk_t(**overrides: Any) -> Benchmark:
     )
 
 
-def _drl_factory(agent_id: str) -> Any:
+def _drl_factory(agent_id: str) -> BenchmarkFactory:
     """The factory of the entry ``agent_id`` (the plant of :class:`WTKParams`, overridable)."""
 
-    def make_wtk_drl(**overrides: Any) -> Benchmark:
-        p = replace_params(WTKParams(), overrides, benchmark=agent_id)
-        algo = agent_id.split("-")[1].upper()
+    def build(p: WTKParams) -> Benchmark:
+        algo = algorithm_name(agent_id)
         return _benchmark(
             agent_id,
             WaterTankDRL(p, agent_id),
@@ -425,16 +430,14 @@ def _drl_factory(agent_id: str) -> Any:
             "every 0.1 s from [integral of e, e, H]); " + _INPUT_TEXT,
         )
 
-    make_wtk_drl.__doc__ = f"The ``{agent_id}`` entry; ``overrides`` replace WTKParams fields."
-    return make_wtk_drl
+    return params_factory(agent_id, WTKParams, build)
 
 
-def _hybrid_factory(variant: str) -> Any:
+def _hybrid_factory(variant: str) -> BenchmarkFactory:
     """The factory of the hybrid ``wtk-<variant>`` (:class:`WTKHybridParams`, overridable)."""
     id = f"wtk-{variant}"
 
-    def make_wtk_hybrid(**overrides: Any) -> Benchmark:
-        p = replace_params(WTKHybridParams(), overrides, benchmark=id)
+    def build(p: WTKHybridParams) -> Benchmark:
         rule = {
             "hs": f"DDPG when |h_error| > {p.switch_threshold:g}, else TD3",
             "ha": "the mean of the two inflows",
@@ -446,14 +449,9 @@ def _hybrid_factory(variant: str) -> Any:
             f"({rule}); " + _INPUT_TEXT,
         )
 
-    make_wtk_hybrid.__doc__ = f"The ``{id}`` entry; ``overrides`` replace WTKHybridParams fields."
-    return make_wtk_hybrid
+    return params_factory(id, WTKHybridParams, build)
 
 
 register("wtk-t", make_wtk_t)
-for _agent in ("wtk-ddpg", "wtk-td3"):
-    if _agent in available_agents():
-        register(_agent, _drl_factory(_agent))
-if all(agent in available_agents() for agent in HYBRID_AGENTS):
-    for _variant in HYBRID_VARIANTS:
-        register(f"wtk-{_variant}", _hybrid_factory(_variant))
+register_trained({a: _drl_factory(a) for a in ("wtk-ddpg", "wtk-td3")})
+register_trained({f"wtk-{v}": _hybrid_factory(v) for v in HYBRID_VARIANTS}, needs=HYBRID_AGENTS)
