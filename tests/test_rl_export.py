@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -10,7 +11,7 @@ pytest.importorskip("stable_baselines3")
 from stlfalsify.rl.envs import make_env  # noqa: E402
 from stlfalsify.rl.export import check_observations, policy_to_mlp, torch_actions  # noqa: E402
 from stlfalsify.rl.recipes import Recipe  # noqa: E402
-from stlfalsify.rl.train import build_model, train  # noqa: E402
+from stlfalsify.rl.train import EndOnNonFinite, build_model, train  # noqa: E402
 from stlfalsify.systems.agents import read_agent  # noqa: E402
 from stlfalsify.systems.controllers.mlp import mlp_act_batch  # noqa: E402
 
@@ -99,3 +100,36 @@ def test_observation_scaling_is_exported_with_the_network(tmp_path, monkeypatch)
     predicted, _ = model.predict(scaled.astype(np.float32), deterministic=True)
     np.testing.assert_allclose(check["act"], predicted, atol=1e-3)
     assert np.abs(check["obs"][:, 2]).max() > 1.0  # stored in raw units (heights in m)
+
+
+class _DivergingEnv(gym.Env):
+    """Observation k, reward -k; the observation turns NaN at step 3 (reward inf at 4)."""
+
+    observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.k = 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        self.k += 1
+        obs = np.full(1, np.nan if self.k == 3 else self.k, np.float32)
+        reward = np.inf if self.k == 4 else -float(self.k)
+        return obs, reward, False, False, {}
+
+
+def test_non_finite_steps_end_the_episode_with_the_last_finite_observation():
+    env = EndOnNonFinite(_DivergingEnv())
+    env.reset()
+    assert env.step(np.zeros(1))[:3] == (1.0, -1.0, False)
+    env.step(np.zeros(1))
+    obs, reward, terminated, truncated, info = env.step(np.zeros(1))
+    assert obs[0] == 2.0 and reward == -3.0 and terminated and info["nonfinite"]
+    env.reset()
+    for _ in range(3):
+        env.step(np.zeros(1))
+    obs, reward, terminated, _, _ = env.step(np.zeros(1))  # reward inf: the lowest finite one
+    assert obs[0] == 2.0 and reward == -2.0 and terminated
+    assert env.nonfinite_steps == 3

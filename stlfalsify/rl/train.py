@@ -115,9 +115,51 @@ class ScaledObservation(gym.ObservationWrapper):
         return ((np.asarray(observation, np.float64) - self.offset) / self.scale).astype(np.float32)
 
 
+class EndOnNonFinite(gym.Wrapper):
+    """Ends the episode at a step whose observation or reward is not finite.
+
+    A diverging estimator or plant (CSTR's EKF under bang-bang coolant commands) would
+    otherwise put NaN into the replay buffer, and one NaN transition turns every network
+    weight into NaN (``0 * NaN`` is NaN even in a terminal target). Such a step is returned
+    as terminated, with the last finite observation, and its reward if finite, else the
+    lowest reward seen so far (0 before any); ``info["nonfinite"]`` is set and
+    :attr:`nonfinite_steps` counts them.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.nonfinite_steps = 0
+        self._last_obs: Any = None
+        self._lowest_reward = np.inf
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._last_obs = obs
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if np.all(np.isfinite(obs)) and np.isfinite(reward):
+            self._last_obs = obs
+            self._lowest_reward = min(self._lowest_reward, float(reward))
+            return obs, reward, terminated, truncated, info
+        self.nonfinite_steps += 1
+        if not np.isfinite(reward):
+            reward = self._lowest_reward if np.isfinite(self._lowest_reward) else 0.0
+        return self._last_obs, float(reward), True, truncated, {**info, "nonfinite": True}
+
+
+def _nonfinite_steps(env: gym.Env) -> int:
+    """The steps :class:`EndOnNonFinite` ended in ``env``'s wrapper chain (this process)."""
+    while not isinstance(env, EndOnNonFinite):
+        env = env.env
+    return env.nonfinite_steps
+
+
 def make_training_env(recipe: Recipe) -> gym.Env:
-    """The recipe's environment, with its observation scaling when it has one."""
-    env = make_env(recipe.system, **recipe.env_options)
+    """The recipe's environment (ending at non-finite steps, :class:`EndOnNonFinite`), with
+    its observation scaling when it has one."""
+    env = EndOnNonFinite(make_env(recipe.system, **recipe.env_options))
     if recipe.obs_offset is None and recipe.obs_scale is None:
         return env
     n = env.observation_space.shape[0]
@@ -355,6 +397,7 @@ def train(
         "resumed": latest is not None,
         "final_mean_episode_reward": final_reward,
         "final_mean_episode_reward_episodes": eval_episodes,
+        "nonfinite_steps": _nonfinite_steps(env),
         "training_wall_time_s": round(wall, 1),
         "stable_baselines3": stable_baselines3.__version__,
         "torch": torch.__version__,
