@@ -10,8 +10,10 @@ import pytest
 
 from stlfalsify.cli import main
 from stlfalsify.report import (
+    PAPER,
     ReportError,
     arch_csv,
+    comparison_markdown,
     csv_text,
     latex,
     load_trials,
@@ -93,6 +95,19 @@ def test_arch_comp_rows():
     assert (sa["property"], sa["failed_runs"], sa["mean_time_s"]) == ("S1-st", "1", "")
 
 
+def test_comparison_with_the_paper():
+    md = comparison_markdown(table(RECORDS, ["gnm", "cmaes", "sa"]))
+    assert "| benchmark | gnm: ours | GNM-BR: paper | cmaes: ours | CMAES-BR: paper |" in md
+    # acc-t in Table 3: GNM-BR 3/30 (187.7), CMAES-BR 16/30 (101.5), SA-ST 2/30 (148.0)
+    assert "| `acc-t` | 2/3 (20.0) | 3/30 (187.7) | 2/3 (5.0) | 16/30 (101.5) |" in md
+    assert "| 0/1 (-) | 30/30 (20.6) |" in md  # wtk-t's SA-ST cell
+    assert "demo" not in md
+    unknown = [_trial("demo-tank", "gnm", 0, True, 1.0, 3)]
+    assert "demo-tank" not in comparison_markdown(table(unknown))  # not in the paper
+    assert PAPER["cstr-hr1", "soar"] == (30, 369.0, 61.9)  # Table 4
+    assert len(PAPER) == 4 * (32 + 16)  # every cell of Tables 3 and 4
+
+
 def test_two_specs_in_one_cell_is_an_error():
     clash = [*RECORDS, _trial("acc-t", "gnm", 5, True, 1.0, 10, spec="S2")]
     with pytest.raises(ReportError, match="two specs"):
@@ -122,12 +137,18 @@ def test_write_report_from_a_campaign_file(tmp_path, capsys):
     assert main(["report", str(campaign.store.path)]) == 0
     assert "wrote" in capsys.readouterr().out
     names = {p.name for p in tmp_path.iterdir()}
-    assert {"table3.md", "table3.csv", "table3.tex", "arch.csv"} <= names
+    assert {"table3.md", "table3.csv", "table3.tex", "arch.csv", "paper_comparison.md"} <= names
     if any(r["falsified"] for r in trials):
         assert "trace_demo-tank.png" in names
         assert (tmp_path / "trace_demo-tank.png").stat().st_size > 10_000
     paths = write_report(campaign.store.path, tmp_path / "tables", plots=False)
-    assert sorted(p.name for p in paths) == ["arch.csv", "table3.csv", "table3.md", "table3.tex"]
+    assert sorted(p.name for p in paths) == [
+        "arch.csv",
+        "paper_comparison.md",
+        "table3.csv",
+        "table3.md",
+        "table3.tex",
+    ]
 
 
 def test_report_of_a_missing_file_exits_2(tmp_path, capsys):

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from stlfalsify.campaign.store import latest_trials, read_records
+from stlfalsify.report.paper import PAPER, comparison_markdown
 from stlfalsify.report.tables import (
     ARCH_COLUMNS,
     Cell,
@@ -25,11 +26,13 @@ from stlfalsify.report.tables import (
 
 __all__ = [
     "ARCH_COLUMNS",
+    "PAPER",
     "Cell",
     "ReportError",
     "Table",
     "arch_csv",
     "cells",
+    "comparison_markdown",
     "csv_text",
     "latex",
     "load_trials",
@@ -74,7 +77,8 @@ def _rho(record: dict[str, Any]) -> float:
 def write_report(
     results: str | Path, out: str | Path | None = None, *, plots: bool = True
 ) -> list[Path]:
-    """Write ``table3.md``, ``table3.csv``, ``table3.tex``, ``arch.csv`` and, unless
+    """Write ``table3.md``, ``table3.csv``, ``table3.tex``, ``arch.csv``,
+    ``paper_comparison.md`` (ours beside the paper's Table 3/4 cells) and, unless
     ``plots`` is false, ``trace_<benchmark>.png`` per falsified benchmark into ``out``
     (default: the folder of ``results``); return the paths written."""
     results = Path(results)
@@ -93,6 +97,7 @@ def write_report(
         ("table3.csv", csv_text(t)),
         ("table3.tex", latex(t, f"Falsification results ({len(trials)} trials)")),
         ("arch.csv", arch_csv(trials, t.solvers)),
+        ("paper_comparison.md", comparison_markdown(t, f"`{results}` beside the paper")),
     ):
         (out / name).write_text(text, encoding="utf-8")
         written.append(out / name)
