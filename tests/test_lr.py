@@ -99,7 +99,9 @@ def test_rk4_sensitivities_are_the_derivatives_of_the_map():
 # -- planner ---------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("xpos0", [-5.0, -1.3, 0.0, 2.0, 5.0, 10.0])
+# +-0.004 m stopped at the iteration limit (a NaN trace, "falsified" by SA in RQ2) while
+# only accepted steps could end the search
+@pytest.mark.parametrize("xpos0", [-5.0, -1.3, -0.004, 0.0, 0.00398, 2.0, 5.0, 10.0])
 def test_plan_lands_within_constraints(xpos0):
     xs, u, status, _ = lr.solve_plan(PARAMS, xpos0)
     assert status == planner.PLAN_CONVERGED

@@ -23,7 +23,9 @@ with :func:`~stlfalsify.systems.controllers.qp.solve_qp_factored`, warm-started 
 previous active set. A step is accepted when it lowers the l1 merit ``cost + mu *
 violation`` (``mu`` above twice the largest QP multiplier), after which ``rho`` shrinks; a
 rejected step raises ``rho``. It stops when the violation (terminal error, height deficit)
-and the last step (N) are both below ``tol``.
+and the last step (N), accepted or rejected, are both below ``tol``: near the optimum
+round-off can reject every further step, and the shrinking rejected steps then end the
+search (counting only accepted steps left xpos0 = +-0.004 m at the iteration limit).
 
 The fuel cost alone is degenerate: a vertical landing in a fixed time uses ``m g n`` in every
 profile (the vertical momentum balance), so only the small tilt loss separates plans and a
@@ -257,7 +259,8 @@ def scp(x0, u, anchor, weight, ts, model, bounds, x_target, substeps, max_iter, 
             u, fuel, viol = u_new, fuel_new, viol_new
             xs, g = rollout_sens(x0, u, model, ts, substeps)
             rho = max(rho / 3.0, rho_min)
-        else:
+        else:  # rejected: a smaller trust region; the QP's step measures what is left to gain
+            step = np.abs(d).max()
             rho = min(rho * 10.0, rho_max)
     if viol < tol and step < tol:
         return xs, u, PLAN_CONVERGED, max_iter
