@@ -372,6 +372,21 @@ def test_soar_without_room_for_local_search_is_pure_crowded_ei() -> None:
     assert sizes == [15] + [1] * 10
 
 
+def test_soar_budget_counts_repeated_points() -> None:
+    """The minimum sits on the box's edge, where clipped candidates repeat exactly; SOAR
+    spends its budget on them as S-TaLiRo does instead of asking past it."""
+    budget = 60
+    opt = make_optimizer("soar", np.array([[-5.0, 5.0]]), budget, np.random.default_rng(0))
+    asked, distinct = 0, set()
+    while not opt.stopped:
+        x = opt.ask(budget)
+        asked += len(x)
+        distinct.update(row.tobytes() for row in x)
+        opt.tell(x, 1.0 - np.abs(x[:, 0]) / 5.0)
+    assert len(distinct) < asked <= budget + 1
+    assert opt.n_asked == asked and opt.n_distinct == len(distinct)
+
+
 def test_soar_helpers() -> None:
     archive = np.array([[0.0, 0.0], [1.0, 3.0]])
     cd = _crowding_distance(np.array([[0.25, 2.0], [2.0, -1.0]]), np.sort(archive, axis=0))

@@ -39,7 +39,8 @@ class CoroutineOptimizer(Optimizer):
     optimiser therefore stops once ``max(100, budget)`` consecutive points it
     handed out were all repeats. :attr:`n_distinct` (the number of distinct
     points handed out, which is the loop's simulation count) lets an algorithm
-    budget its phases the way the loop counts.
+    budget its phases the way the loop counts; :attr:`n_asked` (every point
+    handed out, repeats included) the way a tool that re-simulates repeats does.
     """
 
     def __init__(self, bounds: ArrayLike, budget: int, rng: np.random.Generator) -> None:
@@ -52,11 +53,17 @@ class CoroutineOptimizer(Optimizer):
         self._told = 0
         self._seen: set[bytes] = set()
         self._repeats = 0
+        self._asked = 0
         self._patience = max(100, self.budget)
 
     @abstractmethod
     def _run(self) -> Batches:
         """The algorithm: yield batches of points, receive their values."""
+
+    @property
+    def n_asked(self) -> int:
+        """Number of points handed out so far, repeats included."""
+        return self._asked
 
     @property
     def n_distinct(self) -> int:
@@ -79,6 +86,7 @@ class CoroutineOptimizer(Optimizer):
         k = min(int(max_n), len(self._batch) - self._given)
         x = self._batch[self._given : self._given + k].copy()
         self._given += k
+        self._asked += k
         for row in x:
             key = row.tobytes()
             if key in self._seen:

@@ -60,8 +60,12 @@ Inner optimisers (§3.5.6):
   ``scipy.stats.qmc.LatinHypercube`` designs, keeping the largest smallest
   pairwise distance (in unit-cube coordinates).
 
-Port decisions: the simulation count is the number of distinct points asked
-(the loop does not count bit-exact repeats); fixed coordinates are removed,
+Port decisions: SOAR's budget counts every point it asks for, repeats included,
+as S-TaLiRo spends a simulation on a repeat (the falsification loop answers a
+bit-exact repeat from its cache, so its simulation count can end below the
+budget; counting distinct points instead let SOAR propose the same clipped
+boundary point hundreds of times beyond the budget, its GP growing with each
+copy, up to minutes per trial); fixed coordinates are removed,
 since a zero range would give ``r = 0`` everywhere; a value ``+inf`` enters a
 GP as the largest finite value of its training set (0 if none is finite);
 S-TaLiRo's ``<= 0`` falsification test is the loop's business.
@@ -161,7 +165,7 @@ class SOAR(CoroutineOptimizer):
         xg, yg = list(x_init), list(y_init)  # the global GP's training set
         archive = list(x_init)  # every evaluated point, for the crowding distance
         front = np.empty((0, n))
-        while self.n_distinct < budget:
+        while self.n_asked < budget:
             model = fit_kriging(np.array(xg), _finite(yg), self.rng)
             x0, front = self._global_point(model, np.array(archive), front)
             f0 = float((yield self._to_box(x0))[0])
@@ -186,7 +190,7 @@ class SOAR(CoroutineOptimizer):
         r = min(float(np.min(x0 - lo)), float(np.min(hi - x0)), min_range / 10)
         seen_x, seen_y = [x0], [f0]  # this restart's points (quirk (c) fixed)
         local_x, local_y = [x0], [f0]
-        while r > 0.01 * min_range and self.n_distinct + n_loc - len(local_x) < self.budget:
+        while r > 0.01 * min_range and self.n_asked + n_loc - len(local_x) < self.budget:
             if n_loc > len(local_x):
                 z = _maximin_lhs(n_loc - len(local_x), x0 - r, x0 + r, self.rng)
                 fz = [float(v) for v in (yield self._to_box(z))]
