@@ -341,15 +341,15 @@ def _toy_factory(gain: float = 1.0, *, horizon: float = 1.0) -> Benchmark:
 
 
 def test_registry_ids_and_duplicates(clean_registry):
-    for good in ("acc-td3", "acc-hr0.1", "0x", "wt.2"):
+    for good in ("toy-td3", "toy-hr0.1", "0x", "wt.2"):
         register(good, _toy_factory)
     for bad in ("ACC", "-acc", ".x", "a b", "", "acc_td3"):
         with pytest.raises(ValueError, match="invalid benchmark id"):
             register(bad, _toy_factory)
     with pytest.raises(ValueError, match="already registered"):
-        register("acc-td3", _toy_factory)
-    register("acc-td3", _toy_factory, overwrite=True)
-    assert {"acc-td3", "acc-hr0.1", "demo-tank"} <= set(list_benchmarks())
+        register("toy-td3", _toy_factory)
+    register("toy-td3", _toy_factory, overwrite=True)
+    assert {"toy-td3", "toy-hr0.1", "demo-tank"} <= set(list_benchmarks())
     assert list_benchmarks() == sorted(list_benchmarks())
 
 
