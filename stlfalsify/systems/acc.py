@@ -96,6 +96,7 @@ from stlfalsify.systems.controllers.hybrid import (
     SwitchRule,
     blend,
     check_switch_seed,
+    rule_description,
     simulation_seeds,
     switch_rule,
     switch_weight,
@@ -685,10 +686,12 @@ def _hybrid_factory(variant: str) -> BenchmarkFactory:
     id = f"acc-{variant}"
 
     def build(p: ACCHybridParams) -> Benchmark:
-        rule = {
-            "hs": f"the MPC when d_rel - d_safe > {p.switch_threshold:g} m, else DDPG",
-            "ha": "the mean of the MPC's and DDPG's commands",
-        }.get(variant, f"the MPC or DDPG by the sign of an N(0,1) draw held {variant[2:]} s")
+        rule = rule_description(
+            variant,
+            f"the MPC when d_rel - d_safe > {p.switch_threshold:g} m, else DDPG",
+            "the mean of the MPC's and DDPG's commands",
+            "the MPC or DDPG",
+        )
         return _benchmark(
             id,
             AdaptiveCruiseControlHybrid(p, variant),

@@ -99,6 +99,7 @@ from stlfalsify.systems.controllers.hybrid import (
     SwitchRule,
     blend,
     check_switch_seed,
+    rule_description,
     simulation_seeds,
     switch_rule,
     switch_weight,
@@ -997,10 +998,13 @@ def _hybrid_factory(variant: str) -> BenchmarkFactory:
     id = f"afc-{variant}"
 
     def build(p: AFCHybridParams) -> Benchmark:
-        rule = {
-            "hs": f"the PI while mu^- < {p.switch_threshold:g}, else DDPG",
-            "ha": "the mean of the PI's and DDPG's fuel",
-        }.get(variant, f"the PI or DDPG by the sign of a random draw held {variant[2:]} s")
+        rule = rule_description(
+            variant,
+            f"the PI while mu^- < {p.switch_threshold:g}, else DDPG",
+            "the mean of the PI's and DDPG's fuel",
+            "the PI or DDPG",
+            "a random draw",
+        )
         return _benchmark(
             id,
             AbstractFuelControlHybrid(p, variant),

@@ -115,6 +115,7 @@ from stlfalsify.systems.controllers.hybrid import (
     SwitchRule,
     blend,
     check_switch_seed,
+    rule_description,
     simulation_seeds,
     switch_rule,
     switch_weight,
@@ -932,10 +933,12 @@ def _hybrid_factory(variant: str) -> BenchmarkFactory:
     id = f"cstr-{variant}"
 
     def build(p: CSTRHybridParams) -> Benchmark:
-        rule = {
-            "hs": f"TD3 when error >= {p.switch_threshold:g}, else the NMPC",
-            "ha": "the mean of TD3's and the NMPC's Tc",
-        }.get(variant, f"TD3 or the NMPC by the sign of an N(0,1) draw held {variant[2:]} s")
+        rule = rule_description(
+            variant,
+            f"TD3 when error >= {p.switch_threshold:g}, else the NMPC",
+            "the mean of TD3's and the NMPC's Tc",
+            "TD3 or the NMPC",
+        )
         return _benchmark(
             id,
             CSTRHybrid(p, variant),

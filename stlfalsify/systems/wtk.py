@@ -64,6 +64,7 @@ from stlfalsify.systems.controllers.hybrid import (
     SwitchRule,
     blend,
     check_switch_seed,
+    rule_description,
     simulation_seeds,
     switch_rule,
     switch_weight,
@@ -438,10 +439,12 @@ def _hybrid_factory(variant: str) -> BenchmarkFactory:
     id = f"wtk-{variant}"
 
     def build(p: WTKHybridParams) -> Benchmark:
-        rule = {
-            "hs": f"DDPG when |h_error| > {p.switch_threshold:g}, else TD3",
-            "ha": "the mean of the two inflows",
-        }.get(variant, f"by the sign of an N(0,1) draw held {variant[2:]} s")
+        rule = rule_description(
+            variant,
+            f"DDPG when |h_error| > {p.switch_threshold:g}, else TD3",
+            "the mean of the two inflows",
+            "",
+        )
         return _benchmark(
             id,
             WaterTankHybrid(p, variant),

@@ -83,6 +83,20 @@ def switch_rule(variant: str, dt: float, threshold: float, inclusive: bool) -> S
     return SwitchRule(int(mode), int(hold), float(threshold), bool(inclusive))
 
 
+def rule_description(
+    variant: str, scenario: str, average: str, random_pair: str, draw: str = "an N(0,1) draw"
+) -> str:
+    """How the hybrid ``variant`` picks its command, in words, for an entry's description:
+    ``scenario`` (``-hs``), ``average`` (``-ha``), or, for a random rule, ``random_pair``
+    ("the MPC or DDPG"; may be empty) chosen by the sign of ``draw`` held the rule's period."""
+    mode, period = HYBRID_VARIANTS[variant]
+    if mode == SCENARIO:
+        return scenario
+    if mode == AVERAGE:
+        return average
+    return f"{random_pair} by the sign of {draw} held {period:g} s".lstrip()
+
+
 def check_switch_seed(seed: object, benchmark: str) -> None:
     """Raise ``ValueError`` unless ``seed`` is an int in ``[0, 2**64)`` (a ``switch_seed``)."""
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**64:
