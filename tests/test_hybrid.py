@@ -406,6 +406,29 @@ def weights(tmp_path, monkeypatch):
     return nets
 
 
+def check_hybrid_entry(factory, variant, reference, short, rng):
+    """Assert that the hybrid ``factory(variant)`` shares ``reference``'s (its ``-t``
+    entry's) inputs, specs and horizon, adds the ``controller`` output, parses every spec,
+    and, built with the overrides ``short``, gives the same trace for the same input
+    wherever it sits in a batch. Returns the entry built with its defaults."""
+    bench = factory(variant)()
+    assert bench.id.endswith("-" + variant) and bench.system.name == bench.id
+    assert bench.spec_texts == reference.spec_texts
+    assert bench.inputs.names == reference.inputs.names
+    assert bench.system.horizon == reference.system.horizon
+    assert bench.system.outputs == (*reference.system.outputs, "controller")
+    for spec in bench.spec_texts:
+        bench.spec(spec)
+    short_bench = factory(variant)(**short)
+    lo, hi = short_bench.inputs.bounds.T
+    theta = lo + rng.uniform(size=(2, short_bench.inputs.dim)) * (hi - lo)
+    u = short_bench.inputs.signals(theta, short_bench.system.times)
+    tr, again = short_bench.system.simulate(u), short_bench.system.simulate(u[::-1])
+    for name in short_bench.system.outputs:
+        np.testing.assert_array_equal(tr[name], again[name][::-1])  # same u, same trace
+    return bench
+
+
 @pytest.mark.parametrize("variant", list(HYBRID_VARIANTS))
 def test_entries_share_inputs_and_specs_with_t_and_reproduce(weights, variant):
     cases = (
@@ -415,21 +438,7 @@ def test_entries_share_inputs_and_specs_with_t_and_reproduce(weights, variant):
     )
     rng = np.random.default_rng(5)
     for factory, make_t, short in cases:
-        bench, reference = factory(variant)(), make_t()
-        assert bench.id.endswith("-" + variant) and bench.system.name == bench.id
-        assert bench.spec_texts == reference.spec_texts
-        assert bench.inputs.names == reference.inputs.names
-        assert bench.system.horizon == reference.system.horizon
-        assert bench.system.outputs == (*reference.system.outputs, "controller")
-        for spec in bench.spec_texts:
-            bench.spec(spec)
-        bench = factory(variant)(**short)
-        lo, hi = bench.inputs.bounds.T
-        theta = lo + rng.uniform(size=(2, bench.inputs.dim)) * (hi - lo)
-        u = bench.inputs.signals(theta, bench.system.times)
-        tr, again = bench.system.simulate(u), bench.system.simulate(u[::-1])
-        for name in bench.system.outputs:
-            np.testing.assert_array_equal(tr[name], again[name][::-1])  # same u, same trace
+        check_hybrid_entry(factory, variant, make_t(), short, rng)
 
 
 def test_hybrid_params():
@@ -608,20 +617,9 @@ def test_afc_hybrid_params_and_entries(tmp_path, monkeypatch):
     monkeypatch.setattr(agents, "WEIGHTS_DIR", tmp_path)
     reference = afc.make_afc_t()
     for variant in HYBRID_VARIANTS:
-        bench = afc._hybrid_factory(variant)()
-        assert bench.id == f"afc-{variant}" and bench.system.name == bench.id
-        assert bench.spec_texts == reference.spec_texts
-        assert bench.inputs.names == reference.inputs.names
-        assert bench.system.horizon == reference.system.horizon
-        assert bench.system.outputs == (*reference.system.outputs, "controller")
+        bench = check_hybrid_entry(afc._hybrid_factory, variant, reference, {"horizon": 3.0}, rng)
+        assert bench.id == f"afc-{variant}"
         assert bench.system.rule == afc_rule(p, variant)  # held in ticks, A while mu^- < 0.12
-        bench = afc._hybrid_factory(variant)(horizon=3.0)
-        lo, hi = bench.inputs.bounds.T
-        theta = lo + rng.uniform(size=(2, bench.inputs.dim)) * (hi - lo)
-        u = bench.inputs.signals(theta, bench.system.times)
-        tr, again = bench.system.simulate(u), bench.system.simulate(u[::-1])
-        for name in bench.system.outputs:
-            np.testing.assert_array_equal(tr[name], again[name][::-1])  # same u, same trace
     with pytest.raises(ValueError, match="multiple"):
         afc._hybrid_factory("hr0.1")(controller_ts=0.03, dt=0.09, agent_ts=0.09)
 
