@@ -78,6 +78,12 @@ from stlfalsify.systems.afc import (
 )
 
 REWARDS = ("A", "C", "D")
+#: The DDPG agent's fixed observation scaling ``(o - offset) / scale`` (``Recipe.obs_offset``
+#: / ``obs_scale``) of ``[omega, theta, MAF, af_meas, AFref, AF]``: about the mean and
+#: standard deviation under a stoichiometric fuel command on the training inputs (omega
+#: 94-115 rad/s, theta 0-69 deg, MAF 0.8-10 g/s, AF 12.7-32; AFref is the constant 14.7).
+OBS_OFFSET = (105.0, 39.0, 6.5, 14.7, 14.7, 14.7)
+OBS_SCALE = (10.0, 20.0, 2.0, 2.0, 1.0, 2.0)
 
 
 def base_reward(variant: str, mu: float, max_mu: float, a: float, a_prev: float) -> float:
@@ -251,9 +257,9 @@ RECIPES: dict[str, Recipe] = {
         algo="ddpg",
         steps=150_000,
         hyper=dict(
-            learning_rate=1e-4,
+            learning_rate=1e-3,
             gamma=0.99,
-            tau=1e-3,
+            tau=5e-3,
             batch_size=128,
             buffer_size=1_000_000,
             learning_starts=1000,
@@ -266,6 +272,8 @@ RECIPES: dict[str, Recipe] = {
         ),
         noise=("ou", 0.316),
         env_options=_DDPG_ENV,
+        obs_offset=OBS_OFFSET,
+        obs_scale=OBS_SCALE,
         note=(
             "card: actor 6-FC64-FC128-FC256-FC64-FC1 (ReLU)-tanh-scale (0.765, 0.895), critic "
             "state FC64-FC128 + action FC128, add, FC256-FC64-FC1; lr critic 1e-3 / actor "
