@@ -20,6 +20,7 @@ gym = pytest.importorskip("gymnasium")
 
 from stlfalsify.rl.envs import make_env  # noqa: E402
 from stlfalsify.rl.envs.sc import DISCRETE_ACTIONS  # noqa: E402
+from stlfalsify.rl.recipes import all_recipes  # noqa: E402
 
 # Observation scaling of the random test networks (the agents see raw [Tw, Fa, Q, Pm, e]).
 OBS_MEAN = np.array([80.0, 108.0, 9060.0, 88.0, 0.0])
@@ -73,6 +74,32 @@ def test_action_spaces_follow_the_card():
     assert disc.action_space.n == 25 and disc.action_table.shape == (25, 1)
     np.testing.assert_allclose(disc.action_table[[0, 12, 24], 0], [3.99260, 3.99272, 3.99284])
     assert disc.offset(24) == pytest.approx(3.99284, abs=1e-12)
+
+
+def test_ddpg_box_keeps_the_rewarded_crash_out_of_reach():
+    """On the effective box an immediate crash out-earns every surviving policy (the reward
+    has no termination penalty); the DDPG recipe's u_box (-10, 10) excludes it."""
+
+    def episode_return(env, u):
+        env.reset(seed=0, options={"fs": [4.0]})
+        total, steps = 0.0, 0
+        while True:
+            _, r, term, trunc, _ = env.step(np.array([u], dtype=np.float32))
+            total, steps = total + r, steps + 1
+            if term or trunc:
+                return total, steps
+
+    full = make_env("sc")
+    crash, crash_steps = episode_return(full, float(full.action_space.low[0]))
+    track, track_steps = episode_return(full, 4.178)
+    assert crash_steps < 40 and track_steps == 400 and crash > track
+    boxed = make_env("sc", **all_recipes()["sc-ddpg"].env_options)
+    assert boxed.action_space.low[0] == -10.0 and boxed.action_space.high[0] == 10.0
+    assert boxed.offset(np.array([-107.0])) == -10.0
+    worst, worst_steps = episode_return(boxed, -10.0)
+    assert worst_steps == 351 and worst < track < crash
+    with pytest.raises(ValueError, match="u_box"):
+        make_env("sc", u_box=(1.0, -1.0))
 
 
 def test_reset_draws_the_training_input_and_starts_at_the_equilibrium():

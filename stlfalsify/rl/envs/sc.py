@@ -12,6 +12,14 @@
     ``[-107.888, 92.112]``: every action of the unbounded MATLAB agent maps, after the two
     saturations, to one in this box with the same command, so nothing reachable is lost
     and no two box actions give the same command;
+  - ``u_box=(low, high)``: a narrower continuous box (kg/s), for the DDPG recipe: on the
+    effective box the reward's optimum is to crash (``u`` near -107.9 drives ``|e|`` past
+    100 within 3.6 s, an episode return of about -32, while every surviving policy earns
+    -100 or less: the reward has no termination penalty); MATLAB's actor starts at
+    ``u = 0`` with 0.3 kg/s exploration and never reaches that region, SB3's tanh actor
+    starts at the box centre -7.9 kg/s with noise in proportion to the box and found it.
+    ``(-10, 10)``, centred on MATLAB's initial action, keeps the crash out of reach
+    (``u = -10`` still gives ``|e| > 1`` after 35 s, a return near -340);
   - ``discrete=True`` (PPO, A2C): ``Discrete(25)`` over the card's action set
     ``3.99260 : 1e-5 : 3.99284`` kg/s (``action_table``, 25 x 1).
 
@@ -53,6 +61,13 @@ from stlfalsify.systems.sc import (
     setpoint,
 )
 
+#: The DDPG agent's fixed observation scaling ``(o - offset) / scale`` of ``[Tw, Fa, Q, Pm,
+#: e]`` (``Recipe.obs_offset`` / ``obs_scale``): about the mean and spread under random
+#: offsets in [-5, 10] kg/s (Q is about 9000 kW and varies by tens, Tw by tenths of a degree;
+#: raw, the first layer sees Q alone).
+OBS_OFFSET = (79.7, 110.0, 9075.0, 88.5, 0.0)
+OBS_SCALE = (0.2, 2.0, 40.0, 0.5, 0.5)
+
 #: The PPO/A2C agents' discrete action set (kg/s offsets on F_cw): 3.99260 : 1e-5 : 3.99284.
 DISCRETE_ACTIONS = 3.99260 + 1e-5 * np.arange(25)
 
@@ -69,8 +84,12 @@ class SteamCondenserEnv(gym.Env):
         horizon: float = 40.0,
         discrete: bool = False,
         fs_period: float = 5.0,
+        u_box: tuple[float, float] | None = None,
     ) -> None:
         p = self.params = params or SCParams()
+        low, high = u_box if u_box is not None else (p.f_min - p.f_cw, p.f_max - p.f_cw)
+        if not low < high:
+            raise ValueError(f"sc: u_box needs low < high, got {u_box}")
         self.ts = p.agent_ts
         self._every = round(p.agent_ts / p.dt)
         self.max_steps = round(horizon / self.ts)
@@ -91,8 +110,8 @@ class SteamCondenserEnv(gym.Env):
         else:
             self.action_table = None
             self.action_space = gym.spaces.Box(
-                low=np.float32(p.f_min - p.f_cw),
-                high=np.float32(p.f_max - p.f_cw),
+                low=np.float32(low),
+                high=np.float32(high),
                 shape=(1,),
                 dtype=np.float32,
             )
@@ -173,16 +192,22 @@ RECIPES: dict[str, Recipe] = {
             learning_starts=1000,
         ),
         policy=dict(activation="relu", net_arch=dict(pi=[64, 32], qf=[64, 32])),
-        noise=("ou", 0.003),
+        noise=("ou", 0.03),
+        env_options=dict(u_box=(-10.0, 10.0)),
+        obs_offset=OBS_OFFSET,
+        obs_scale=OBS_SCALE,
         note=(
             "card: actor 64-ReLU-32-ReLU-1-tanh-FC(1) (unbounded), critic obs 64-ReLU-32 + "
             "action 32, add-ReLU-1; lr critic 1e-3 / actor 1e-4, gradient threshold 1 / 1, "
             "tau 1e-3, gamma 0.85, batch 64, buffer 1e6, MATLAB's default OU noise (sigma 0.3 "
             "kg/s, mean attraction 0.15); 5000 episodes of 400 steps. Carried over: ReLU "
-            "64-32 actor (SB3's tanh + rescale to the effective action box [-107.9, 92.1] "
-            "replaces the learnt FC(1) scale), critic 64-32 on the concatenated state and "
-            "action, tau, gamma, batch, buffer; lr 1e-4 (the actor's, one rate in SB3); OU "
-            "sigma 0.3 kg/s = 0.003 of the box's half range 100 kg/s. No SB3 equivalent: the "
+            "64-32 actor (SB3's tanh + rescale to the box [-10, 10] kg/s replaces the learnt "
+            "FC(1) scale; on the effective box [-107.9, 92.1] a 320k-step run learnt to crash "
+            "at once, the reward's optimum, see the module docstring), critic 64-32 on the "
+            "concatenated state and action, tau, gamma, batch, buffer; lr 1e-4 (the actor's, "
+            "one rate in SB3); OU sigma 0.3 kg/s = 0.03 of the box's half range 10 kg/s; the "
+            "observations scaled (OBS_OFFSET / OBS_SCALE; MATLAB's are raw). No "
+            "SB3 equivalent: the "
             "gradient thresholds and the OU sample time (SB3's dt 0.01 makes the noise ten "
             "times slower-varying than MATLAB's at Ts = 0.1; same stationary spread). Chosen: "
             "learning_starts 1000; 400k steps (a fifth of MATLAB's 2e6), at 378 steps/s "
