@@ -270,7 +270,7 @@ RECIPES: dict[str, Recipe] = {
             net_arch=dict(pi=[64, 128, 256, 64], qf=[64, 128, 256, 64]),
             weight_decay=1e-4,
         ),
-        noise=("ou", 0.316),
+        noise=("ou", 0.1),
         env_options=_DDPG_ENV,
         obs_offset=OBS_OFFSET,
         obs_scale=OBS_SCALE,
@@ -280,9 +280,14 @@ RECIPES: dict[str, Recipe] = {
             "1e-4, gradient threshold 1 / 1, L2 1e-4 / 1e-4, tau 1e-3, buffer 1e6, n-step 20, "
             "batch 128, OU sigma 0.242 g/s (decay 1e-5), gamma MATLAB's default 0.99; 8000 "
             "episodes of 300 steps. Carried over: sizes (qf [64, 128, 256, 64]: the state "
-            "path, then the joint layers, on [s, a]), ReLU, lr 1e-4 (the actor's), "
-            "weight_decay 1e-4, tau, gamma, buffer, n_steps 20, batch 128, OU sigma 0.242 / "
-            "0.765 = 0.316 of the normalised range at the agent's 0.1 s. Dropped (no SB3 "
+            "path, then the joint layers, on [s, a]), ReLU, weight_decay 1e-4, gamma, buffer, "
+            "n_steps 20, batch 128. Changed after a 40k-step run with the card's lr 1e-4, tau "
+            "1e-3, raw observations and OU sigma 0.316 (0.242 g/s) made no progress (every "
+            "episode ended at the mu tolerance at 5.1 s): lr 1e-3 (the critic's), tau 5e-3, "
+            "scaled observations (OBS_OFFSET / OBS_SCALE; MATLAB's are raw) and OU sigma 0.1 "
+            "of the normalised range (0.077 g/s, about MATLAB's sigma after its decay of 1e-5 "
+            "per step over 110k steps; at 0.242 g/s, a third of the steady fuel, the noise "
+            "alone breaks the mu tolerance). Dropped (no SB3 "
             "equivalent): gradient thresholds, noise decay. Chosen: learning_starts 1000; the "
             "R-C reward (unknown for DDPG, card §6). 150k steps (500 full episodes; MATLAB's "
             "8000 are up to 2.4M steps) at 150 steps/s measured (CPU time, one core, while "
