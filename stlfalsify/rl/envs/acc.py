@@ -188,6 +188,13 @@ class AdaptiveCruiseControlEnv(gym.Env):
 #: The environment class of this system (found by :mod:`stlfalsify.rl.envs`).
 ENV = AdaptiveCruiseControlEnv
 
+#: The TD3 agent's fixed observation scaling ``(o - offset) / scale`` of ``[v_set, d_rel,
+#: v_ego, d_safe, v_rel]`` (``Recipe.obs_offset`` / ``obs_scale``; m/s, m, m/s, m, m/s):
+#: about the centre and half-range of the training episodes (v_set 20-30, d_rel 0-110,
+#: v_ego 0-35, d_safe = 10 + 1.4 v_ego, v_rel about +-10).
+TD3_OBS_OFFSET = (25.0, 50.0, 25.0, 45.0, 0.0)
+TD3_OBS_SCALE = (5.0, 30.0, 10.0, 15.0, 5.0)
+
 #: The card's agents on this environment (§6.3).
 RECIPES: dict[str, Recipe] = {
     "acc-ddpg": Recipe(
@@ -244,6 +251,8 @@ RECIPES: dict[str, Recipe] = {
         ),
         noise=("normal", 0.1),
         env_options=dict(action_low=-1.0, action_high=1.0),
+        obs_offset=TD3_OBS_OFFSET,
+        obs_scale=TD3_OBS_SCALE,
         note=(
             "card: actor 5-FC400-FC300-FC1-tanh with no scaling, so a in (-1, 1) m/s²; two "
             "critics state FC400-FC300 + action FC300, added, FC1; Adam lr 1e-3 both, gradient "
@@ -255,8 +264,11 @@ RECIPES: dict[str, Recipe] = {
             "0.1 of the normalised range, batch 64, buffer 1e6, SB3's tau 0.005, policy "
             "delay 2 and target smoothing 0.2 / 0.5 (MATLAB's default 0.2 / 0.5 in action "
             "units, here equal), n-step 20, no gradient clipping, 1000 random warm-up steps; "
-            "reward R1. 75k steps = 250 episodes (MATLAB: up to 1.5M): measured 64 steps/s "
-            "(CPU time, as DDPG), about 20 minutes."
+            "reward R1; scaled observations (TD3_OBS_OFFSET / TD3_OBS_SCALE; MATLAB's are "
+            "raw): on raw ones a 41k-step run's actor saturated at +1 m/s² from the first "
+            "thousands of steps (d_rel near 100 m into 400 ReLU units) and never left it. 75k "
+            "steps = 250 episodes (MATLAB: up to 1.5M): measured 64 steps/s (CPU time, as "
+            "DDPG), about 20 minutes."
         ),
     ),
     "acc-sac": Recipe(
