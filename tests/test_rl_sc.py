@@ -78,7 +78,8 @@ def test_action_spaces_follow_the_card():
 
 def test_ddpg_box_keeps_the_rewarded_crash_out_of_reach():
     """On the effective box an immediate crash out-earns every surviving policy (the reward
-    has no termination penalty); the DDPG recipe's u_box (-10, 10) excludes it."""
+    has no termination penalty); the box (-10, 10) excludes it, and in the DDPG recipe's
+    (3.5, 4.5) both ends survive the episode."""
 
     def episode_return(env, u):
         env.reset(seed=0, options={"fs": [4.0]})
@@ -93,11 +94,15 @@ def test_ddpg_box_keeps_the_rewarded_crash_out_of_reach():
     crash, crash_steps = episode_return(full, float(full.action_space.low[0]))
     track, track_steps = episode_return(full, 4.178)
     assert crash_steps < 40 and track_steps == 400 and crash > track
-    boxed = make_env("sc", **all_recipes()["sc-ddpg"].env_options)
+    boxed = make_env("sc", u_box=(-10.0, 10.0))
     assert boxed.action_space.low[0] == -10.0 and boxed.action_space.high[0] == 10.0
     assert boxed.offset(np.array([-107.0])) == -10.0
     worst, worst_steps = episode_return(boxed, -10.0)
     assert worst_steps == 351 and worst < track < crash
+    recipe = make_env("sc", **all_recipes()["sc-ddpg"].env_options)
+    low, high = recipe.action_space.low[0], recipe.action_space.high[0]
+    assert low < DISCRETE_ACTIONS[0] < DISCRETE_ACTIONS[-1] < high
+    assert all(episode_return(recipe, float(u))[1] == 400 for u in (low, high))
     with pytest.raises(ValueError, match="u_box"):
         make_env("sc", u_box=(1.0, -1.0))
 

@@ -12,14 +12,18 @@
     ``[-107.888, 92.112]``: every action of the unbounded MATLAB agent maps, after the two
     saturations, to one in this box with the same command, so nothing reachable is lost
     and no two box actions give the same command;
-  - ``u_box=(low, high)``: a narrower continuous box (kg/s), for the DDPG recipe: on the
+  - ``u_box=(low, high)``: a narrower continuous box (kg/s), for the DDPG recipe. On the
     effective box the reward's optimum is to crash (``u`` near -107.9 drives ``|e|`` past
     100 within 3.6 s, an episode return of about -32, while every surviving policy earns
     -100 or less: the reward has no termination penalty); MATLAB's actor starts at
     ``u = 0`` with 0.3 kg/s exploration and never reaches that region, SB3's tanh actor
     starts at the box centre -7.9 kg/s with noise in proportion to the box and found it.
-    ``(-10, 10)``, centred on MATLAB's initial action, keeps the crash out of reach
-    (``u = -10`` still gives ``|e| > 1`` after 35 s, a return near -340);
+    On ``(-10, 10)`` the crash is out of reach (``u = -10`` still gives ``|e| > 1`` after
+    35 s, a return near -340), but the actor drifted into the box's low end and stayed
+    there (the critic sees about 7 steps ahead at gamma 0.85, the pressure answers over
+    seconds). The recipe's ``(3.5, 4.5)`` is centred on the PPO/A2C action set (the card's
+    ``3.99260 : 1e-5 : 3.99284``, widened 4000 times): every constant in it survives the
+    episode, so a saturated actor is still a controller;
   - ``discrete=True`` (PPO, A2C): ``Discrete(25)`` over the card's action set
     ``3.99260 : 1e-5 : 3.99284`` kg/s (``action_table``, 25 x 1).
 
@@ -192,8 +196,8 @@ RECIPES: dict[str, Recipe] = {
             learning_starts=1000,
         ),
         policy=dict(activation="relu", net_arch=dict(pi=[64, 32], qf=[64, 32])),
-        noise=("ou", 0.03),
-        env_options=dict(u_box=(-10.0, 10.0)),
+        noise=("ou", 0.3),
+        env_options=dict(u_box=(3.5, 4.5)),
         obs_offset=OBS_OFFSET,
         obs_scale=OBS_SCALE,
         note=(
@@ -201,11 +205,12 @@ RECIPES: dict[str, Recipe] = {
             "action 32, add-ReLU-1; lr critic 1e-3 / actor 1e-4, gradient threshold 1 / 1, "
             "tau 1e-3, gamma 0.85, batch 64, buffer 1e6, MATLAB's default OU noise (sigma 0.3 "
             "kg/s, mean attraction 0.15); 5000 episodes of 400 steps. Carried over: ReLU "
-            "64-32 actor (SB3's tanh + rescale to the box [-10, 10] kg/s replaces the learnt "
+            "64-32 actor (SB3's tanh + rescale to the box [3.5, 4.5] kg/s replaces the learnt "
             "FC(1) scale; on the effective box [-107.9, 92.1] a 320k-step run learnt to crash "
-            "at once, the reward's optimum, see the module docstring), critic 64-32 on the "
+            "at once, the reward's optimum, and on [-10, 10] a 144k-step run sat at -10, see "
+            "the module docstring), critic 64-32 on the "
             "concatenated state and action, tau, gamma, batch, buffer; lr 1e-4 (the actor's, "
-            "one rate in SB3); OU sigma 0.3 kg/s = 0.03 of the box's half range 10 kg/s; the "
+            "one rate in SB3); OU sigma 0.15 kg/s = 0.3 of the box's half range 0.5 kg/s; the "
             "observations scaled (OBS_OFFSET / OBS_SCALE; MATLAB's are raw). No "
             "SB3 equivalent: the "
             "gradient thresholds and the OU sample time (SB3's dt 0.01 makes the noise ten "
