@@ -45,6 +45,14 @@ from stlfalsify.rl.recipes import Recipe
 from stlfalsify.systems.lr import N_OBS, LRParams, observe, solve_plan
 from stlfalsify.systems.lr_planner import PLAN_CONVERGED, rk4_interval
 
+#: The DDPG agent's fixed observation scaling ``(o - offset) / scale`` (``Recipe.obs_offset``
+#: / ``obs_scale``) of ``[x_ref, y_ref, theta_ref, e_x, e_y, e_theta, dx, dy, dtheta, u1,
+#: u2, dx_ref, dy_ref, dtheta_ref]`` (m, rad, m/s, rad/s, N): about the centre and
+#: half-range of the plans from x(0) in [-10, 5] (x_ref 0..+-10, y_ref 60..10, dy_ref
+#: -7.5..0, angles within 0.1 rad, thrusts 3..7 N of [0, 8]).
+OBS_OFFSET = (-2.5, 35.0, 0.0, 0.0, 0.0, 0.0, 0.0, -3.75, 0.0, 4.0, 4.0, 0.0, -3.75, 0.0)
+OBS_SCALE = (5.0, 25.0, 0.1, 1.0, 1.0, 0.1, 2.0, 4.0, 0.1, 4.0, 4.0, 2.0, 4.0, 0.1)
+
 #: The training script's start ``x(0)`` (m).
 TRAINING_XPOS0 = -10.0
 
@@ -164,6 +172,9 @@ RECIPES: dict[str, Recipe] = {
             activation="relu", net_arch=dict(pi=[64, 32, 16], qf=[64, 32, 16]), weight_decay=1e-4
         ),
         noise=("ou", 0.075),
+        env_options=dict(random_start=True),
+        obs_offset=OBS_OFFSET,
+        obs_scale=OBS_SCALE,
         note=(
             "card: actor 14-FC64-FC32-FC16-FC2-tanh-(x4+4), critic s-FC64-FC32 (+ a-FC32), add, "
             "FC16, FC1, ReLU; lr 1e-4 / 1e-3, grad-clip 1, L2 1e-4 both, tau 1e-3, gamma 0.99, "
@@ -173,7 +184,12 @@ RECIPES: dict[str, Recipe] = {
             "the joint FC16), ReLU, lr 1e-4 (the actor's), L2 1e-4 (weight_decay), gamma, "
             "buffer, batch, n_steps 20, OU sigma 0.3 N = 0.075 normalised (half range 4 N) at "
             "dt 0.2 s. Dropped: grad-clip. Chosen: tau 5e-3 (the budget is 1/15 of MATLAB's), "
-            "learning_starts 1000, the card's fixed start (random_start=False). 400k steps "
+            "learning_starts 1000; changed after a run on the card's fixed start x = -10 with "
+            "raw observations, whose actor saturated (both thrusts at 8 N, then 0 / 8 N: "
+            "the rocket turned over; RQ1 MAE 112 m at 170k steps): scaled observations "
+            "(OBS_OFFSET / OBS_SCALE; MATLAB's are raw) and random starts (random_start=True, "
+            "x(0) ~ U[-5, 5], the RQ1 and RQ2 range; the script's randomising reset is "
+            "commented out, and x = -10 lies outside the range the agent is tested on). 400k steps "
             "(5333 episodes): 352 steps/s CPU time on one core (2000 learning steps timed "
             "after learning_starts; the 3000-step CLI run gave 217/s wall on the loaded shared "
             "cores), about 19 minutes."
