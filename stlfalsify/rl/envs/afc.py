@@ -84,6 +84,9 @@ REWARDS = ("A", "C", "D")
 #: 94-115 rad/s, theta 0-69 deg, MAF 0.8-10 g/s, AF 12.7-32; AFref is the constant 14.7).
 OBS_OFFSET = (105.0, 39.0, 6.5, 14.7, 14.7, 14.7)
 OBS_SCALE = (10.0, 20.0, 2.0, 2.0, 1.0, 2.0)
+#: The same for the 7-observation agents (``mu^-`` appended, scaled by 0.1).
+PG_OBS_OFFSET = (*OBS_OFFSET, 0.0)
+PG_OBS_SCALE = (*OBS_SCALE, 0.1)
 
 
 def base_reward(variant: str, mu: float, max_mu: float, a: float, a_prev: float) -> float:
@@ -346,8 +349,14 @@ RECIPES: dict[str, Recipe] = {
             max_grad_norm=1.0,
             use_rms_prop=False,
         ),
-        policy=dict(activation="relu", net_arch=dict(pi=[300, 400, 300, 512], vf=[300, 400, 400])),
+        policy=dict(
+            activation="relu",
+            net_arch=dict(pi=[300, 400, 300, 512], vf=[300, 400, 400]),
+            log_std_init=-2.0,
+        ),
         env_options=_PG_ENV,
+        obs_offset=PG_OBS_OFFSET,
+        obs_scale=PG_OBS_SCALE,
         note=(
             "card: Gaussian actor, trunk 7-FC300-FC400-FC1, mean FC300-FC512-FC1-tanh-scale, "
             "std FC300-FC400-FC1-softplus; critic FC300-FC400-FC400-FC1 (ReLU); lr 1e-3 / "
@@ -358,9 +367,13 @@ RECIPES: dict[str, Recipe] = {
             "gae_lambda 1 (plain n-step returns), gamma, ent_coef 0.1, Adam (MATLAB's "
             "optimiser; SB3's default is RMSprop), max_grad_norm 1 (one clip for both; the "
             "stricter). No SB3 equivalent: separate optimisers (SB3's vf_coef 0.5), the std "
-            "head and the tanh-scale (see afc-ppo). Chosen: Ts 0.1 s (module docstring). "
-            "800k steps (2667 full episodes) at 780 steps/s measured (CPU time, one core; "
-            "wall on the loaded shared machine about 630): about 17 minutes."
+            "head and the tanh-scale (see afc-ppo). Chosen: Ts 0.1 s (module docstring); "
+            "after a 176k-step run with SB3's initial std 1 g/s (log-std 0) and raw "
+            "observations ended every episode at the tolerance at 3.1 s: log_std_init -2 (std "
+            "0.14 g/s, a third of the steady fuel) and scaled observations (PG_OBS_OFFSET / "
+            "PG_OBS_SCALE; MATLAB's are raw). 800k steps (2667 full episodes) at 780 steps/s "
+            "measured (CPU time, one core; wall on the loaded shared machine about 630): about "
+            "17 minutes."
         ),
     ),
 }
