@@ -314,9 +314,13 @@ RECIPES: dict[str, Recipe] = {
             normalize_advantage=False,
         ),
         policy=dict(
-            activation="relu", net_arch=dict(pi=[64, 128, 64, 64, 128, 64], vf=[64, 128, 64])
+            activation="relu",
+            net_arch=dict(pi=[64, 128, 64, 64, 128, 64], vf=[64, 128, 64]),
+            log_std_init=-2.0,
         ),
         env_options=_PG_ENV,
+        obs_offset=PG_OBS_OFFSET,
+        obs_scale=PG_OBS_SCALE,
         note=(
             "card: Gaussian actor, trunk 7-FC64-FC128-FC64-FC1, mean FC64-FC128-FC64-FC1-tanh-"
             "scale, std FC64-FC128-FC64-FC1-softplus; critic FC64-FC128-FC64-FC1 (ReLU); lr "
@@ -331,7 +335,9 @@ RECIPES: dict[str, Recipe] = {
             "advantage normalisation. No SB3 equivalent: the state-dependent std head (SB3's "
             "log-std is one parameter, initial std 1 g/s) and the mean's tanh-scale (SB3's "
             "mean is linear, clipped to [0.13, 1.66]); the exported policy is the mean, not "
-            "MATLAB's sampled action. 1.8M steps (6000 full "
+            "MATLAB's sampled action. Chosen (as for afc-a2c, whose run with SB3's initial "
+            "std of 1 g/s ended every episode at 3.1 s): log_std_init -2 (std 0.14 g/s) and "
+            "scaled observations (PG_OBS_OFFSET / PG_OBS_SCALE). 1.8M steps (6000 full "
             "episodes; MATLAB's 8000 are up to 2.4M) at 1780 steps/s measured (CPU time, one "
             "core; wall on the loaded shared machine about 1000): about 17 minutes."
         ),
