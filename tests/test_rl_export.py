@@ -11,7 +11,13 @@ pytest.importorskip("stable_baselines3")
 from stlfalsify.rl.envs import make_env  # noqa: E402
 from stlfalsify.rl.export import check_observations, policy_to_mlp, torch_actions  # noqa: E402
 from stlfalsify.rl.recipes import Recipe  # noqa: E402
-from stlfalsify.rl.train import EndOnNonFinite, build_model, train  # noqa: E402
+from stlfalsify.rl.train import (  # noqa: E402
+    EndOnNonFinite,
+    _flushing_denormals,
+    build_model,
+    flushes_denormals,
+    train,
+)
 from stlfalsify.systems.agents import read_agent  # noqa: E402
 from stlfalsify.systems.controllers.mlp import mlp_act_batch  # noqa: E402
 
@@ -100,6 +106,40 @@ def test_observation_scaling_is_exported_with_the_network(tmp_path, monkeypatch)
     predicted, _ = model.predict(scaled.astype(np.float32), deterministic=True)
     np.testing.assert_allclose(check["act"], predicted, atol=1e-3)
     assert np.abs(check["obs"][:, 2]).max() > 1.0  # stored in raw units (heights in m)
+
+
+def test_flushing_denormals_is_scoped_to_the_block():
+    assert not flushes_denormals()  # torch's default: subnormals computed exactly
+    with _flushing_denormals(True):
+        assert flushes_denormals()
+        with _flushing_denormals(False):
+            assert not flushes_denormals()
+        assert flushes_denormals()
+    assert not flushes_denormals()
+
+
+def test_a_flushing_recipe_trains_with_flushing_and_restores_the_mode(tmp_path, monkeypatch):
+    import torch
+    from stable_baselines3 import TD3
+
+    from stlfalsify.rl.envs import wtk
+
+    seen = []
+    learn = TD3.learn
+
+    def spying_learn(self, *args, **kwargs):
+        seen.append(flushes_denormals())
+        return learn(self, *args, **kwargs)
+
+    monkeypatch.setattr(TD3, "learn", spying_learn)
+    recipe = Recipe(system="wtk", algo="td3", steps=100, hyper=SMALL["td3"],
+                    policy=dict(net_arch=[8]), noise=("normal", 0.1),
+                    flush_denormal=True)  # fmt: skip
+    monkeypatch.setitem(wtk.RECIPES, "wtk-td3", recipe)
+    train("wtk-td3", out=tmp_path, progress=False, eval_episodes=1)
+    assert seen == [True]
+    assert not flushes_denormals()
+    assert torch.tensor([1e-39]).item() != 0.0
 
 
 class _DivergingEnv(gym.Env):

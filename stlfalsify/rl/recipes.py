@@ -55,6 +55,11 @@ class Recipe:
     in front of the networks (exported with them; ``None``: raw observations, MATLAB's
     ``Normalization = "none"``) — for agents whose training diverges without MATLAB's
     gradient clipping on raw observations of very different magnitudes;
+    ``flush_denormal``: train with ``torch.set_flush_denormal(True)`` (subnormal floats in
+    the networks computed as zero). Weight decay drives many weights towards zero, and CPU
+    arithmetic on subnormals is slow: the 64-128-256-64 DDPG networks of APV ran at 47
+    gradient steps per second from a 30 000-step checkpoint, 220 with flushing. Off for the
+    agents trained before it existed, so that their sidecar commands stay bit-reproducible;
     ``note``: what was carried over and what was chosen.
     """
 
@@ -69,6 +74,7 @@ class Recipe:
     stop_window: int = 20
     obs_offset: tuple[float, ...] | None = None
     obs_scale: tuple[float, ...] | None = None
+    flush_denormal: bool = False
     note: str = ""
 
 

@@ -25,12 +25,14 @@ whether a run was resumed.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import platform
 import re
 import shlex
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -318,6 +320,22 @@ def evaluate_policy_reward(model: BaseAlgorithm, env: Any, episodes: int, seed: 
     return float(np.mean(totals))
 
 
+def flushes_denormals() -> bool:
+    """Whether torch now computes subnormal float32 values as zero."""
+    return bool((torch.tensor([1e-39], dtype=torch.float32) * 1.0).item() == 0.0)
+
+
+@contextlib.contextmanager
+def _flushing_denormals(enabled: bool) -> Iterator[None]:
+    """``torch.set_flush_denormal(enabled)`` inside the block, the previous mode after it."""
+    previous = flushes_denormals()
+    torch.set_flush_denormal(enabled)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(previous)
+
+
 def train(
     agent_id: str,
     *,
@@ -372,7 +390,10 @@ def train(
             callbacks.append(_StopOnAverageReward(recipe.stop_reward, recipe.stop_window))
         if progress:
             callbacks.append(_RichProgress(total, agent_id))
-        model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=latest is None)
+        with _flushing_denormals(recipe.flush_denormal):
+            model.learn(
+                remaining, callback=CallbackList(callbacks), reset_num_timesteps=latest is None
+            )
     wall = previous_s + time.perf_counter() - start
     log = out / "training.json"
     model.save(out / "model.zip")

@@ -48,6 +48,11 @@ from stlfalsify.systems.apv_planner import arc_step
 #: The actor's action bounds ``[v, delta]`` (m/s, rad): ``max_vel``, ``max_steer``.
 ACTION_HIGH = (6.0, 0.785)
 
+#: The recipes' observation scale ``o / OBS_SCALE`` (m, m, rad, m/s, rad): the termination
+#: limits for the errors (3 m, 3 m, 2 rad) and the action bounds for the previous action, so
+#: that every input of the actor lies in about [-1, 1] (MATLAB's observations are raw).
+OBS_SCALE = (3.0, 3.0, 2.0, 6.0, 0.785)
+
 
 def reward(errors: NDArray[np.float64], action: NDArray[np.float64]) -> float:
     """The card's reward (chart bug kept) for the absolute pose errors ``errors`` =
@@ -143,12 +148,12 @@ RECIPES: dict[str, Recipe] = {
         algo="ddpg",
         steps=200_000,
         hyper=dict(
-            learning_rate=1e-4,
+            learning_rate=1e-3,
             gamma=0.99,
-            tau=1e-3,
+            tau=5e-3,
             batch_size=128,
             buffer_size=1_000_000,
-            learning_starts=1000,
+            learning_starts=20_000,
             n_steps=20,
         ),
         policy=dict(
@@ -156,18 +161,26 @@ RECIPES: dict[str, Recipe] = {
             net_arch=dict(pi=[64, 128, 256, 64], qf=[64, 128, 256, 64]),
             weight_decay=1e-4,
         ),
-        noise=("ou", 0.1),
+        noise=("ou", 0.2),
+        obs_scale=OBS_SCALE,
+        env_options=dict(terminate=False),
+        flush_denormal=True,
         note=(
             _DDPG_CARD + " Carried over: sizes (qf [64, 128, 256, 64]: the state path, then the "
-            "joint FC256-FC64), ReLU, lr 1e-4 (the actor's), L2 1e-4 (weight_decay), tau, gamma, "
-            "buffer, batch, n_steps 20, OU at dt 0.1 s with SB3's theta 0.15 (MATLAB's default "
-            "mean attraction). Dropped: grad-clip, noise decay. Chosen: OU sigma 0.1 normalised "
-            "for both actions (SB3 takes one sigma: 0.6 m/s = 0.1 of the half range 6 exactly, "
-            "0.1 rad = 0.127 of 0.785 becomes 0.0785 rad), learning_starts 1000, the card's "
-            "fixed start (random_start=False). 200k steps (at least 1667 episodes; MATLAB's 5000 "
-            "episodes are at most 600k steps): 169 steps/s CPU time on one core (2000 learning "
-            "steps timed after learning_starts; the 3000-step CLI run gave 103/s wall on the "
-            "loaded shared cores), about 20 minutes."
+            "joint FC256-FC64), ReLU, L2 1e-4 (weight_decay), gamma, buffer, batch, n_steps 20, "
+            "OU at dt 0.1 s with SB3's theta 0.15 (MATLAB's default mean attraction). Dropped: "
+            "grad-clip, noise decay. Changed, run by run (docs/controllers.md, APV): the card's "
+            "lr 1e-4, tau 1e-3, raw observations and OU sigma 0.1 made no progress in 32.7k "
+            "steps (5450 episodes, each ended after 6 steps: the plan leaves the car behind; "
+            "the card's 5000 episodes would have been spent there); lr 1e-3 (the critic's), "
+            "tau 5e-3 and scaled observations (OBS_SCALE), as for afc-ddpg, and then also "
+            "learning_starts 20000 (uniformly random actions first) and OU sigma 0.2, found "
+            "the reward's early-exit optimum (episodes of 3 steps: the card's reward is "
+            "negative once the errors grow and there is no termination penalty, so ending "
+            "early pays); so the training runs the RQ1 model's dynamics, without early "
+            "termination (terminate=False). flush_denormal: 4-5x faster (Recipe). 200k steps "
+            "(1667 episodes of 120 steps; MATLAB's 5000 episodes are at most 600k steps) at "
+            "about 170 steps/s, about 20 minutes."
         ),
     ),
     "apv-td3": Recipe(
@@ -175,12 +188,12 @@ RECIPES: dict[str, Recipe] = {
         algo="td3",
         steps=180_000,
         hyper=dict(
-            learning_rate=1e-4,
+            learning_rate=1e-3,
             gamma=0.99,
             tau=5e-3,
             batch_size=128,
             buffer_size=1_000_000,
-            learning_starts=1000,
+            learning_starts=20_000,
             n_steps=20,
             policy_delay=2,
             target_policy_noise=0.2,
@@ -191,18 +204,19 @@ RECIPES: dict[str, Recipe] = {
             net_arch=dict(pi=[64, 128, 256, 64], qf=[64, 128, 256, 64]),
             weight_decay=1e-4,
         ),
-        noise=("normal", 0.1),
+        noise=("normal", 0.2),
+        obs_scale=OBS_SCALE,
+        env_options=dict(terminate=False),
+        flush_denormal=True,
         note=(
             "No TD3 script ships (only the agent APV_TD3_Agent_9_27): the TD3 setup is "
-            "unknown. " + _DDPG_CARD + " Chosen: the DDPG script's networks (two critics of "
-            "that shape), ReLU, lr 1e-4, L2 1e-4, gamma 0.99, buffer 1e6, batch 128, n_steps "
-            "20; for the TD3-specific options SB3's defaults (the TD3 paper's: tau 5e-3, "
-            "policy_delay 2, target smoothing 0.2 clipped at 0.5, normalised) and Gaussian "
-            "exploration 0.1 normalised (the DDPG script's sigma, 0.6 m/s, in proportion), "
-            "learning_starts 1000, the card's fixed start. 180k steps (at least 1500 episodes): "
-            "162 steps/s CPU time on one core (2000 learning steps timed after "
-            "learning_starts; the 3000-step CLI run gave 60/s wall on the loaded shared "
-            "cores), about 19 minutes."
+            "unknown. " + _DDPG_CARD + " Chosen: apv-ddpg's recipe (two critics of its "
+            "shape, lr 1e-3, scaled observations, learning_starts 20000, no early "
+            "termination, flush_denormal; why in its note) and, for the TD3-specific "
+            "options, SB3's defaults (the TD3 paper's: tau 5e-3, policy_delay 2, target "
+            "smoothing 0.2 clipped at 0.5, normalised), with Gaussian exploration 0.2 "
+            "normalised. 180k steps (1500 episodes of 120 steps) at about 170 steps/s, about "
+            "18 minutes."
         ),
     ),
 }

@@ -162,7 +162,7 @@ RECIPES: dict[str, Recipe] = {
         hyper=dict(
             learning_rate=1e-4,
             gamma=0.99,
-            tau=5e-3,
+            tau=1e-3,
             batch_size=64,
             buffer_size=1_000_000,
             learning_starts=1000,
@@ -175,6 +175,7 @@ RECIPES: dict[str, Recipe] = {
         env_options=dict(random_start=True),
         obs_offset=OBS_OFFSET,
         obs_scale=OBS_SCALE,
+        flush_denormal=True,
         note=(
             "card: actor 14-FC64-FC32-FC16-FC2-tanh-(x4+4), critic s-FC64-FC32 (+ a-FC32), add, "
             "FC16, FC1, ReLU; lr 1e-4 / 1e-3, grad-clip 1, L2 1e-4 both, tau 1e-3, gamma 0.99, "
@@ -183,8 +184,10 @@ RECIPES: dict[str, Recipe] = {
             "single start x = -10. Carried over: sizes (qf [64, 32, 16]: the state path, then "
             "the joint FC16), ReLU, lr 1e-4 (the actor's), L2 1e-4 (weight_decay), gamma, "
             "buffer, batch, n_steps 20, OU sigma 0.3 N = 0.075 normalised (half range 4 N) at "
-            "dt 0.2 s. Dropped: grad-clip. Chosen: tau 5e-3 (the budget is 1/15 of MATLAB's), "
-            "learning_starts 1000; changed after a run on the card's fixed start x = -10 with "
+            "dt 0.2 s, tau 1e-3 (a run with tau 5e-3, chosen first for the short budget, "
+            "diverged after 25k steps: RQ1 MAE 737 m at 150k). Dropped: grad-clip. Chosen: "
+            "learning_starts 1000, flush_denormal; changed after a run on the card's fixed "
+            "start x = -10 with "
             "raw observations, whose actor saturated (both thrusts at 8 N, then 0 / 8 N: "
             "the rocket turned over; RQ1 MAE 112 m at 170k steps): scaled observations "
             "(OBS_OFFSET / OBS_SCALE; MATLAB's are raw) and random starts (random_start=True, "
