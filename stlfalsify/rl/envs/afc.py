@@ -258,14 +258,14 @@ RECIPES: dict[str, Recipe] = {
     "afc-ddpg": Recipe(
         system="afc",
         algo="ddpg",
-        steps=150_000,
+        steps=100_000,
         hyper=dict(
             learning_rate=1e-3,
             gamma=0.99,
             tau=5e-3,
             batch_size=128,
             buffer_size=1_000_000,
-            learning_starts=1000,
+            learning_starts=20_000,
             n_steps=20,
         ),
         policy=dict(
@@ -292,10 +292,14 @@ RECIPES: dict[str, Recipe] = {
             "of the normalised range (0.077 g/s, about MATLAB's sigma after its decay of 1e-5 "
             "per step over 110k steps; at 0.242 g/s, a third of the steady fuel, the noise "
             "alone breaks the mu tolerance). Dropped (no SB3 "
-            "equivalent): gradient thresholds, noise decay. Chosen: learning_starts 1000; the "
-            "R-C reward (unknown for DDPG, card §6). 150k steps (500 full episodes; MATLAB's "
-            "8000 are up to 2.4M steps) at 150 steps/s measured (CPU time, one core, while "
-            "learning; wall on the loaded shared machine about 120): about 17 minutes."
+            "equivalent): gradient thresholds, noise decay. Chosen: the R-C reward (unknown "
+            "for DDPG, card §6); learning_starts 20000 (uniformly random actions first) after "
+            "two runs with 1000 kept RQ1 S1 at 0.75 and 0.05: their actor saturated at the start "
+            "state (theta 0, MAF 0.75 g/s, seen only at t = 0) at the box's top, 1.66 g/s, "
+            "where the tanh's gradient vanishes, and the mixture went rich at 0.3-0.4 s; with "
+            "20000 random steps first the first command stays near 0.5 g/s. flush_denormal "
+            "(Recipe). 100k steps (about 1900 episodes; MATLAB's 8000 are up to 2.4M steps) at "
+            "about 175 steps/s wall on a loaded core: about 10 minutes."
         ),
     ),
     "afc-ppo": Recipe(
