@@ -142,6 +142,32 @@ def test_a_flushing_recipe_trains_with_flushing_and_restores_the_mode(tmp_path, 
     assert torch.tensor([1e-39]).item() != 0.0
 
 
+def _episode_lengths(folder):
+    rows = (folder / "train.monitor.csv").read_text().splitlines()[2:]
+    return [int(row.split(",")[1]) for row in rows]
+
+
+def test_switch_env_turns_on_apv_termination_at_its_step_also_after_a_resume(
+    tmp_path, monkeypatch
+):
+    from stlfalsify.rl.envs import apv
+
+    recipe = Recipe(system="apv", algo="td3", steps=400, hyper=SMALL["td3"],
+                    policy=dict(net_arch=[8]), noise=("normal", 0.1),
+                    env_options=dict(terminate=False),
+                    switch_env=(240, {"terminate": True}))  # fmt: skip
+    monkeypatch.setitem(apv.RECIPES, "apv-td3", recipe)
+    train("apv-td3", out=tmp_path, steps=250, checkpoint_every=250, progress=False,
+          eval_episodes=1)  # fmt: skip
+    first = _episode_lengths(tmp_path)
+    assert first[:2] == [120, 120]  # no early termination before step 240
+    train("apv-td3", out=tmp_path, steps=400, progress=False, eval_episodes=1)
+    after = _episode_lengths(tmp_path)[2:]
+    # from step 240 on (and in the resumed run) an untrained policy falls behind the plan
+    # and the episode ends early
+    assert after and max(after) < 30
+
+
 class _DivergingEnv(gym.Env):
     """Observation k, reward -k; the observation turns NaN at step 3 (reward inf at 4)."""
 

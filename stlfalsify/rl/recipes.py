@@ -60,6 +60,10 @@ class Recipe:
     arithmetic on subnormals is slow: the 64-128-256-64 DDPG networks of APV ran at 47
     gradient steps per second from a 30 000-step checkpoint, 220 with flushing. Off for the
     agents trained before it existed, so that their sidecar commands stay bit-reproducible;
+    ``switch_env``: ``(step, {attribute: value})``, a curriculum: from training step ``step``
+    on, the environment's attributes are set to those values (``(60_000, {"terminate":
+    True})`` turns APV's early termination on after a phase without it); ``None``: the
+    environment stays as built;
     ``note``: what was carried over and what was chosen.
     """
 
@@ -75,6 +79,7 @@ class Recipe:
     obs_offset: tuple[float, ...] | None = None
     obs_scale: tuple[float, ...] | None = None
     flush_denormal: bool = False
+    switch_env: tuple[int, dict[str, Any]] | None = None
     note: str = ""
 
 

@@ -217,6 +217,31 @@ class _LatestCheckpoint(CheckpointCallback):
         return True
 
 
+class _SwitchEnvironment(BaseCallback):
+    """Sets ``attributes`` on the unwrapped training environment once ``step`` training
+    steps are done (also when a resumed run starts past it): the recipe's ``switch_env``."""
+
+    def __init__(self, env: gym.Env, step: int, attributes: dict[str, Any]) -> None:
+        super().__init__()
+        self.env, self.step, self.attributes = env.unwrapped, step, attributes
+        self.switched = False
+
+    def _switch_when_due(self) -> None:
+        if not self.switched and self.num_timesteps >= self.step:
+            for name, value in self.attributes.items():
+                if not hasattr(self.env, name):
+                    raise AttributeError(f"{type(self.env).__name__} has no attribute {name!r}")
+                setattr(self.env, name, value)
+            self.switched = True
+
+    def _on_training_start(self) -> None:
+        self._switch_when_due()
+
+    def _on_step(self) -> bool:
+        self._switch_when_due()
+        return True
+
+
 class _StopOnAverageReward(BaseCallback):
     """Stops training once the mean reward of the last ``window`` finished episodes reaches
     ``threshold`` (MATLAB's ``StopTrainingCriteria = "AverageReward"``)."""
@@ -388,6 +413,8 @@ def train(
         ]
         if recipe.stop_reward is not None:
             callbacks.append(_StopOnAverageReward(recipe.stop_reward, recipe.stop_window))
+        if recipe.switch_env is not None:
+            callbacks.append(_SwitchEnvironment(env, *recipe.switch_env))
         if progress:
             callbacks.append(_RichProgress(total, agent_id))
         with _flushing_denormals(recipe.flush_denormal):
@@ -400,6 +427,10 @@ def train(
     env.close()
     episodes = _write_reward_log(out / "train.monitor.csv", out)
     eval_env = make_training_env(recipe)
+    switch = recipe.switch_env
+    if switch is not None and model.num_timesteps >= switch[0]:  # the curriculum's last stage
+        for name, value in switch[1].items():
+            setattr(eval_env.unwrapped, name, value)
     final_reward = evaluate_policy_reward(model, eval_env, eval_episodes, seed=10_000 + seed)
     table = getattr(eval_env.unwrapped, "action_table", None)
     net = policy_to_mlp(model, table)

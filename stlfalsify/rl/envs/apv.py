@@ -165,6 +165,7 @@ RECIPES: dict[str, Recipe] = {
         obs_scale=OBS_SCALE,
         env_options=dict(terminate=False),
         flush_denormal=True,
+        switch_env=(50_000, {"terminate": True}),
         note=(
             _DDPG_CARD + " Carried over: sizes (qf [64, 128, 256, 64]: the state path, then the "
             "joint FC256-FC64), ReLU, L2 1e-4 (weight_decay), gamma, buffer, batch, n_steps 20, "
@@ -208,6 +209,7 @@ RECIPES: dict[str, Recipe] = {
         obs_scale=OBS_SCALE,
         env_options=dict(terminate=False),
         flush_denormal=True,
+        switch_env=(60_000, {"terminate": True}),
         note=(
             "No TD3 script ships (only the agent APV_TD3_Agent_9_27): the TD3 setup is "
             "unknown. " + _DDPG_CARD + " Chosen: apv-ddpg's recipe (two critics of its "
