@@ -241,7 +241,7 @@ RECIPES: dict[str, Recipe] = {
         algo="ppo",
         steps=1_500_000,
         hyper=dict(
-            learning_rate=8e-3,
+            learning_rate=1e-3,
             n_steps=512,
             batch_size=256,
             n_epochs=1,
@@ -259,10 +259,12 @@ RECIPES: dict[str, Recipe] = {
             "FC256-FC128-FC64-FC1, ReLU, lr 8e-3 both, grad-clip 1, ExperienceHorizon 512, "
             "MiniBatch 256, NumEpoch 1, gamma 0.99, GAE; clip, lambda, entropy MW defaults (0.2, "
             "0.95, 0.01); stochastic exploitation. Carried over: sizes (separate pi / vf), ReLU, "
-            "lr, max_grad_norm 1, n_steps 512, batch 256, n_epochs 1, gamma, gae_lambda 0.95, clip"
+            "max_grad_norm 1, n_steps 512, batch 256, n_epochs 1, gamma, gae_lambda 0.95, clip"
             " 0.2, ent_coef 0.01, no advantage normalisation (MATLAB's default). Not carried: the "
-            "stochastic exploitation (the exported policy is the argmax). 1.5M steps = MATLAB's "
-            "5000 episodes: 2226 steps/s CPU on one core measured, about 11 minutes."
+            "stochastic exploitation (the exported policy is the argmax). Changed: lr 1e-3 "
+            "(the card's 8e-3 settled on Tc 328 K, RQ1 S1 0.16, episode reward about 241; "
+            "1e-3 reaches about 515, S1 0.76). 1.5M steps = MATLAB's 5000 episodes: 28 "
+            "minutes at 890 steps/s wall on a loaded core."
         ),
     ),
 }
