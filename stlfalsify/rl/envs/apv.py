@@ -146,7 +146,7 @@ RECIPES: dict[str, Recipe] = {
     "apv-ddpg": Recipe(
         system="apv",
         algo="ddpg",
-        steps=200_000,
+        steps=150_000,
         hyper=dict(
             learning_rate=1e-3,
             gamma=0.99,
@@ -179,9 +179,11 @@ RECIPES: dict[str, Recipe] = {
             "the reward's early-exit optimum (episodes of 3 steps: the card's reward is "
             "negative once the errors grow and there is no termination penalty, so ending "
             "early pays); so the training runs the RQ1 model's dynamics, without early "
-            "termination (terminate=False). flush_denormal: 4-5x faster (Recipe). 200k steps "
-            "(1667 episodes of 120 steps; MATLAB's 5000 episodes are at most 600k steps) at "
-            "about 170 steps/s, about 20 minutes."
+            "termination (terminate=False), which learned to track x and theta but let the y "
+            "error grow (the chart's reward has no -tanh(e_y) term); so the card's early "
+            "termination is switched on at 50k steps (switch_env, a curriculum). "
+            "flush_denormal: 4-5x faster (Recipe). 150k steps (about 5900 episodes; MATLAB's "
+            "5000 are at most 600k steps) at about 165 steps/s, about 16 minutes."
         ),
     ),
     "apv-td3": Recipe(
@@ -214,11 +216,12 @@ RECIPES: dict[str, Recipe] = {
             "No TD3 script ships (only the agent APV_TD3_Agent_9_27): the TD3 setup is "
             "unknown. " + _DDPG_CARD + " Chosen: apv-ddpg's recipe (two critics of its "
             "shape, lr 1e-3, scaled observations, learning_starts 20000, no early "
-            "termination, flush_denormal; why in its note) and, for the TD3-specific "
+            "termination, then the card's termination from 60k steps, flush_denormal; why in "
+            "its note) and, for the TD3-specific "
             "options, SB3's defaults (the TD3 paper's: tau 5e-3, policy_delay 2, target "
             "smoothing 0.2 clipped at 0.5, normalised), with Gaussian exploration 0.2 "
-            "normalised. 180k steps (1500 episodes of 120 steps) at about 170 steps/s, about "
-            "18 minutes."
+            "normalised. 180k steps (about 5450 episodes) at about 95 steps/s on the loaded "
+            "machine, 33 minutes."
         ),
     ),
 }
