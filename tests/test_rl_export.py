@@ -147,9 +147,7 @@ def _episode_lengths(folder):
     return [int(row.split(",")[1]) for row in rows]
 
 
-def test_switch_env_turns_on_apv_termination_at_its_step_also_after_a_resume(
-    tmp_path, monkeypatch
-):
+def test_switch_env_turns_on_apv_termination_at_its_step_also_after_a_resume(tmp_path, monkeypatch):
     from stlfalsify.rl.envs import apv
 
     recipe = Recipe(system="apv", algo="td3", steps=400, hyper=SMALL["td3"],
