@@ -217,21 +217,28 @@ class _LatestCheckpoint(CheckpointCallback):
         return True
 
 
+def _set_attributes(env: gym.Env, attributes: dict[str, Any]) -> None:
+    """Sets ``attributes`` on the unwrapped ``env`` (a recipe's ``switch_env``); a name the
+    environment lacks is an error, not a new attribute."""
+    base = env.unwrapped
+    for name, value in attributes.items():
+        if not hasattr(base, name):
+            raise AttributeError(f"{type(base).__name__} has no attribute {name!r}")
+        setattr(base, name, value)
+
+
 class _SwitchEnvironment(BaseCallback):
     """Sets ``attributes`` on the unwrapped training environment once ``step`` training
     steps are done (also when a resumed run starts past it): the recipe's ``switch_env``."""
 
     def __init__(self, env: gym.Env, step: int, attributes: dict[str, Any]) -> None:
         super().__init__()
-        self.env, self.step, self.attributes = env.unwrapped, step, attributes
+        self.env, self.step, self.attributes = env, step, attributes
         self.switched = False
 
     def _switch_when_due(self) -> None:
         if not self.switched and self.num_timesteps >= self.step:
-            for name, value in self.attributes.items():
-                if not hasattr(self.env, name):
-                    raise AttributeError(f"{type(self.env).__name__} has no attribute {name!r}")
-                setattr(self.env, name, value)
+            _set_attributes(self.env, self.attributes)
             self.switched = True
 
     def _on_training_start(self) -> None:
@@ -429,8 +436,7 @@ def train(
     eval_env = make_training_env(recipe)
     switch = recipe.switch_env
     if switch is not None and model.num_timesteps >= switch[0]:  # the curriculum's last stage
-        for name, value in switch[1].items():
-            setattr(eval_env.unwrapped, name, value)
+        _set_attributes(eval_env, switch[1])
     final_reward = evaluate_policy_reward(model, eval_env, eval_episodes, seed=10_000 + seed)
     table = getattr(eval_env.unwrapped, "action_table", None)
     net = policy_to_mlp(model, table)
