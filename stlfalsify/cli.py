@@ -153,9 +153,9 @@ def _parser() -> argparse.ArgumentParser:
         "report",
         help="tables (Markdown, CSV, LaTeX), ARCH-COMP CSV and trace plots of campaign results",
         description=(
-            "Write table3.md/.csv/.tex (rows benchmarks, a FR / time / #sim group per solver, "
-            "best solver in bold), arch.csv and trace_<benchmark>.png (the falsifying trace, "
-            "re-simulated) for the results file RESULTS."
+            "Write falsification.md/.csv/.tex (rows benchmarks, a FR / time / #sim group per "
+            "solver, best solver in bold), arch.csv and trace_<benchmark>.png (the falsifying "
+            "trace, re-simulated) for the results file RESULTS."
         ),
     )
     rp.add_argument("results", type=Path, help="a campaign's results.jsonl")

@@ -137,17 +137,23 @@ def test_write_report_from_a_campaign_file(tmp_path, capsys):
     assert main(["report", str(campaign.store.path)]) == 0
     assert "wrote" in capsys.readouterr().out
     names = {p.name for p in tmp_path.iterdir()}
-    assert {"table3.md", "table3.csv", "table3.tex", "arch.csv", "paper_comparison.md"} <= names
+    assert {
+        "falsification.md",
+        "falsification.csv",
+        "falsification.tex",
+        "arch.csv",
+        "paper_comparison.md",
+    } <= names
     if any(r["falsified"] for r in trials):
         assert "trace_demo-tank.png" in names
         assert (tmp_path / "trace_demo-tank.png").stat().st_size > 10_000
     paths = write_report(campaign.store.path, tmp_path / "tables", plots=False)
     assert sorted(p.name for p in paths) == [
         "arch.csv",
+        "falsification.csv",
+        "falsification.md",
+        "falsification.tex",
         "paper_comparison.md",
-        "table3.csv",
-        "table3.md",
-        "table3.tex",
     ]
 
 

@@ -77,7 +77,7 @@ def _rho(record: dict[str, Any]) -> float:
 def write_report(
     results: str | Path, out: str | Path | None = None, *, plots: bool = True
 ) -> list[Path]:
-    """Write ``table3.md``, ``table3.csv``, ``table3.tex``, ``arch.csv``,
+    """Write ``falsification.md``, ``falsification.csv``, ``falsification.tex``, ``arch.csv``,
     ``paper_comparison.md`` (ours beside the paper's Table 3/4 cells) and, unless
     ``plots`` is false, ``trace_<benchmark>.png`` per falsified benchmark into ``out``
     (default: the folder of ``results``); return the paths written."""
@@ -93,9 +93,9 @@ def write_report(
     title = f"Falsification results of `{results}` ({len(trials)} trials)"
     written = []
     for name, text in (
-        ("table3.md", markdown(t, title)),
-        ("table3.csv", csv_text(t)),
-        ("table3.tex", latex(t, f"Falsification results ({len(trials)} trials)")),
+        ("falsification.md", markdown(t, title)),
+        ("falsification.csv", csv_text(t)),
+        ("falsification.tex", latex(t, f"Falsification results ({len(trials)} trials)")),
         ("arch.csv", arch_csv(trials, t.solvers)),
         ("paper_comparison.md", comparison_markdown(t, f"`{results}` beside the paper")),
     ):
