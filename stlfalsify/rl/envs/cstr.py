@@ -254,6 +254,9 @@ RECIPES: dict[str, Recipe] = {
         ),
         policy=dict(activation="relu", net_arch=dict(pi=[256, 128, 64], vf=[256, 128, 64])),
         env_options=dict(discrete=True),
+        obs_offset=OBS_OFFSET,
+        obs_scale=OBS_SCALE,
+        flush_denormal=True,
         note=(
             "card: actor 7-FC256-FC128-FC64-FC16-softmax over 300:2:330 K, critic "
             "FC256-FC128-FC64-FC1, ReLU, lr 8e-3 both, grad-clip 1, ExperienceHorizon 512, "
@@ -263,8 +266,11 @@ RECIPES: dict[str, Recipe] = {
             " 0.2, ent_coef 0.01, no advantage normalisation (MATLAB's default). Not carried: the "
             "stochastic exploitation (the exported policy is the argmax). Changed: lr 1e-3 "
             "(the card's 8e-3 settled on Tc 328 K, RQ1 S1 0.16, episode reward about 241; "
-            "1e-3 reaches about 515, S1 0.76). 1.5M steps = MATLAB's 5000 episodes: 28 "
-            "minutes at 890 steps/s wall on a loaded core."
+            "1e-3 on raw observations plateaued at about 515 within 150k steps, S1 0.76) and "
+            "the continuous agents' fixed observation scaling (OBS_OFFSET, OBS_SCALE: raw, "
+            "T_hat ~ 340 K sat beside dist_hat ~ 0.25 in front of ReLU layers), which reached "
+            "about 850 and RQ1 S1 1.00; flush_denormal (Recipe). 1.5M steps = MATLAB's 5000 "
+            "episodes: 11 minutes at 2200 steps/s."
         ),
     ),
 }
