@@ -30,10 +30,12 @@ plant, the EKF and the change-rate regulator of ``cstr-ddpg`` / ``cstr-ppo`` / `
 Deviations from MATLAB: the training model ``CSTR_RL.slx`` is not in the artifact; this
 interface is the evaluation models' (card §6), with the ungated termination. The observation
 is float32 (gymnasium's Box; the environment integrates in float64 and rounds only what it
-returns) and is not normalised (MATLAB's ``'Normalization','none'``: ``T_hat`` ~ 300-380 K
-enters the ReLU networks raw). The continuous action box is the card's tanh range; the
-regulator's memory ``Tc_{k-1}`` is not observed (as in MATLAB). The agents act every 0.1 s,
-the grid step, so one environment step is one step of the closed loop
+returns) and is not normalised here (MATLAB's ``'Normalization','none'``); the recipes put the
+fixed scaling ``OBS_OFFSET``/``OBS_SCALE`` in front of every agent's networks, exported
+with them (raw, ``T_hat`` ~ 300-380 K would enter the ReLU layers). The continuous action
+box is the card's tanh range; the regulator's memory ``Tc_{k-1}`` is not observed (as in
+MATLAB). The agents act every 0.1 s, the grid step, so one environment step is one step of
+the closed loop
 (:func:`~stlfalsify.systems.cstr._simulate_batch_drl`), on the same functions.
 """
 
@@ -49,11 +51,11 @@ from stlfalsify.rl.recipes import Recipe
 from stlfalsify.systems.base import time_grid
 from stlfalsify.systems.cstr import CSTRParams, advance, measure, observe, regulate
 
-#: Fixed observation scaling of the continuous agents, ``(o - offset) / scale``: T_hat
+#: Fixed observation scaling of every CSTR agent, ``(o - offset) / scale``: T_hat
 #: (300-380 K), CA_hat (0-10), dist_hat (0-0.5), r (2-8.57), CA_i (10), T_i (298.15 K),
 #: r - RC (about +-5). Without it, DDPG on the raw observations (T_hat ~ 340 next to
 #: dist_hat ~ 0.25) diverged to NaN weights within 30k steps: SB3's DDPG/TD3 have no
-#: gradient clipping (MATLAB's threshold 1).
+#: gradient clipping (MATLAB's threshold 1); PPO plateaued at a worse optimum.
 OBS_OFFSET = (340.0, 5.0, 0.25, 5.0, 10.0, 298.15, 0.0)
 OBS_SCALE = (40.0, 5.0, 0.25, 3.0, 1.0, 1.0, 2.0)
 #: Action bounds (K): continuous box, and the discrete set's upper end.
